@@ -1,0 +1,109 @@
+"""What every MQTT client of the companion shares: the broker's address, the reconnect backoff, the client.
+
+The collector, the forwarder and the reporter each keep one connection of their own and reconnect it
+on their own, so that a broker outage seen by one never stalls the others or the flight.
+"""
+
+from __future__ import annotations
+
+import random
+import ssl
+from dataclasses import dataclass
+from urllib.parse import urlsplit
+
+import aiomqtt
+
+DEFAULT_PORTS = {"mqtt": 1883, "tcp": 1883, "mqtts": 8883, "ssl": 8883}
+
+
+class BrokerUrlError(ValueError):
+    """An MQTT URL the companion cannot use; the message names the URL and what is wrong."""
+
+
+@dataclass(frozen=True)
+class BrokerAddress:
+    """Where an MQTT broker listens: `mqtt://host[:port]` (or `mqtts://` for TLS)."""
+
+    host: str
+    port: int
+    tls: bool = False
+
+    @classmethod
+    def parse(cls, url: str) -> BrokerAddress:
+        parts = urlsplit(url if "://" in url else f"mqtt://{url}")
+        if parts.scheme not in DEFAULT_PORTS:
+            raise BrokerUrlError(
+                f"MQTT URL {url!r}: scheme {parts.scheme!r} is not one of {sorted(DEFAULT_PORTS)}"
+            )
+        if not parts.hostname:
+            raise BrokerUrlError(f"MQTT URL {url!r}: no host (expected mqtt://host:port)")
+        try:
+            port = parts.port or DEFAULT_PORTS[parts.scheme]
+        except ValueError as error:
+            raise BrokerUrlError(f"MQTT URL {url!r}: {error}") from None
+        if parts.path not in ("", "/") or parts.query:
+            raise BrokerUrlError(f"MQTT URL {url!r}: a path or query is not supported")
+        return cls(parts.hostname, port, tls=parts.scheme in ("mqtts", "ssl"))
+
+    @property
+    def url(self) -> str:
+        return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
+
+
+@dataclass
+class Backoff:
+    """Exponential reconnect delays with jitter: first, first·2, … up to `longest` seconds."""
+
+    first: float = 0.2
+    longest: float = 5.0
+    _next: float = 0.0
+
+    def delay(self) -> float:
+        """The pause before the next attempt (and doubles the one after)."""
+        current = self._next or self.first
+        self._next = min(current * 2.0, self.longest)
+        # Jitter keeps several clients of one process from hammering a broker that comes back in step.
+        return current * random.uniform(0.8, 1.2)
+
+    def reset(self) -> None:
+        """After a connection that worked: the next outage starts again from `first`."""
+        self._next = 0.0
+
+
+def make_client(
+    broker: BrokerAddress,
+    *,
+    identifier: str,
+    persistent_session: bool,
+    will: aiomqtt.Will | None = None,
+    keepalive: int = 10,
+    timeout: float = 5.0,
+) -> aiomqtt.Client:
+    """An aiomqtt client speaking MQTT 3.1.1 (what mosquitto and the embedded amqtt broker both take).
+
+    `persistent_session` (clean_session=False with a fixed identifier) makes the broker keep the
+    subscriptions and queue QoS 1 messages while this client is away, and resend the ones it has not
+    acknowledged when it comes back.
+    """
+    return aiomqtt.Client(
+        broker.host,
+        broker.port,
+        identifier=identifier,
+        protocol=aiomqtt.ProtocolVersion.V311,
+        clean_session=not persistent_session,
+        will=will,
+        keepalive=keepalive,
+        timeout=timeout,
+        tls_context=ssl.create_default_context() if broker.tls else None,
+    )
+
+
+def settle(client: aiomqtt.Client) -> None:
+    """Retrieve the error of a connection that ended, so asyncio does not log it as never retrieved.
+
+    aiomqtt keeps the reason of an unexpected disconnection in a future that nobody awaits once the
+    caller has already left `async with client` because of it; we have handled it by reconnecting.
+    """
+    ended = client._disconnected
+    if ended.done() and not ended.cancelled():
+        ended.exception()

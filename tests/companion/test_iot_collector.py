@@ -1,0 +1,139 @@
+"""The IoT collector against a real mosquitto: stored before acked, nothing lost across outages."""
+
+from __future__ import annotations
+
+import asyncio
+import sqlite3
+from collections.abc import Callable
+from pathlib import Path
+
+from iot_traffic import packet_payload, packet_topic, publish_all, traffic
+from mqtt_broker import MosquittoBroker
+
+from companion.broker_link import Backoff
+from companion.iot_collector import IotCollector
+from companion.packet_store import PacketStore
+
+
+async def wait_for(condition: Callable[[], bool], within_s: float) -> bool:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + within_s
+    while not condition():
+        if loop.time() > end:
+            return False
+        await asyncio.sleep(0.02)
+    return True
+
+
+def quick() -> Backoff:
+    return Backoff(first=0.05, longest=0.3)
+
+
+async def test_collects_and_counts_per_slot(mosquitto: MosquittoBroker, tmp_path: Path) -> None:
+    with PacketStore(tmp_path / "packets.sqlite") as store:
+        collector = IotCollector(store, mosquitto.url, client_id="t-collect", backoff=quick())
+        collector.start()
+        assert await collector.wait_subscribed(5)
+        messages = [(packet_topic(1, n), packet_payload(1, n, seq=0, slot=7)) for n in range(4)]
+        messages += [(packet_topic(2, 0), packet_payload(2, 0, seq=0, slot=8))]
+        messages += [(packet_topic(1, 0), packet_payload(1, 0, seq=0, slot=7))]  # a second copy
+        await publish_all(mosquitto.port, messages)
+        assert await wait_for(lambda: collector.stored_count() + collector.duplicate_count() == 6, 5)
+        await collector.stop()
+        assert collector.stored_count() == 5
+        assert collector.duplicate_count() == 1
+        assert [collector.packets_in_slot(slot) for slot in (7, 8, 9)] == [4, 1, 0]
+        assert collector.packets_in_cell(1) == 4
+        assert store.count() == 5
+        assert [p.packet.node for p in store.packets()] == ["c1n0", "c1n1", "c1n2", "c1n3", "c2n0"]
+
+
+async def test_malformed_payloads_are_quarantined_and_collection_goes_on(
+    mosquitto: MosquittoBroker, tmp_path: Path
+) -> None:
+    with PacketStore(tmp_path / "packets.sqlite") as store:
+        collector = IotCollector(store, mosquitto.url, client_id="t-malformed", backoff=quick())
+        collector.start()
+        assert await collector.wait_subscribed(5)
+        bad = [
+            (packet_topic(0, 0), b"\xff\xfe not json"),
+            (packet_topic(0, 0), b"[1, 2]"),
+            (packet_topic(0, 1), packet_payload(0, 0, seq=3)),  # topic and node disagree
+            ("fastorslow/iot/zero/1", packet_payload(0, 1, seq=0)),
+        ]
+        good = traffic(12)
+        await publish_all(mosquitto.port, bad[:2] + good[:6] + bad[2:] + good[6:])
+        assert await wait_for(lambda: (collector.stored_count(), collector.quarantined_count()) == (12, 4), 5)
+        await collector.stop()
+        reasons = [q.reason for q in store.quarantined()]
+        assert reasons[0].startswith("payload is not JSON")
+        assert "JSON list" in reasons[1]
+        assert "field 'node' is 'c0n0'" in reasons[2] or "does not match" in reasons[2]
+        assert "is not fastorslow/iot/<cell>/<node>" in reasons[3]
+        assert store.quarantined()[0].payload == b"\xff\xfe not json"
+
+
+async def test_packets_are_stored_before_they_are_acknowledged(
+    mosquitto: MosquittoBroker, tmp_path: Path
+) -> None:
+    """While the store cannot commit, nothing is acked: the broker keeps the packets and resends them."""
+    with PacketStore(tmp_path / "packets.sqlite") as store:
+        # A real failure inside SQLite: every insert aborts, as on a full or failing disk.
+        breaker = sqlite3.connect(tmp_path / "packets.sqlite", isolation_level=None)
+        breaker.execute(
+            "CREATE TRIGGER refuse BEFORE INSERT ON packet BEGIN SELECT RAISE(ABORT, 'disk is failing'); END"
+        )
+        collector = IotCollector(store, mosquitto.url, client_id="t-before-ack", backoff=quick())
+        collector.start()
+        assert await collector.wait_subscribed(5)
+        await publish_all(mosquitto.port, traffic(30))
+        await asyncio.sleep(1.0)  # several failing attempts and reconnections
+        assert store.count() == 0
+        assert collector.connections >= 2
+        breaker.execute("DROP TRIGGER refuse")
+        breaker.close()
+        # Had the collector acked before storing, the broker would have nothing left to resend.
+        assert await wait_for(lambda: store.count() == 30, 10)
+        await collector.stop()
+        assert collector.stored_count() == 30
+
+
+async def test_packets_queued_at_the_broker_survive_a_broker_restart(
+    mosquitto_factory: Callable[..., MosquittoBroker], tmp_path: Path
+) -> None:
+    broker = mosquitto_factory(persistence=True)
+    with PacketStore(tmp_path / "packets.sqlite") as store:
+        collector = IotCollector(store, broker.url, client_id="t-queued", backoff=quick())
+        collector.start()
+        assert await collector.wait_subscribed(5)
+        await collector.stop()  # the companion is away; its persistent session stays at the broker
+        messages = traffic(40)
+        await publish_all(broker.port, messages)
+        broker.restart()  # SIGTERM saves the queue to the persistence file; start reads it back
+        collector.start()
+        assert await wait_for(lambda: store.count() == 40, 10)
+        await collector.stop()
+        assert {(p.packet.topic, p.packet.payload) for p in store.packets()} == set(messages)
+
+
+async def test_no_packet_lost_when_the_broker_restarts_mid_stream(
+    mosquitto_factory: Callable[..., MosquittoBroker], tmp_path: Path
+) -> None:
+    broker = mosquitto_factory(persistence=True)
+    with PacketStore(tmp_path / "packets.sqlite") as store:
+        collector = IotCollector(store, broker.url, client_id="t-restart", backoff=quick())
+        collector.start()
+        assert await collector.wait_subscribed(5)
+        messages = traffic(300)
+        publishing = asyncio.create_task(publish_all(broker.port, messages, pause=0.004))
+        await wait_for(lambda: store.count() >= 60, 10)
+        broker.restart()
+        await wait_for(lambda: store.count() >= 180, 15)
+        broker.stop()
+        await asyncio.sleep(0.5)  # an outage: the nodes' publisher and the collector both retry
+        broker.start()
+        await publishing
+        assert await wait_for(lambda: store.count() == 300, 15), store.count()
+        await collector.stop()
+        assert collector.connections >= 3
+        assert {(p.packet.topic, p.packet.payload) for p in store.packets()} == set(messages)
