@@ -99,8 +99,9 @@ class MavsdkVehicle:
         self._watch(self._follow(self._telemetry.subscribe_armed(), self._on_armed))
         self._watch(self._follow(self._telemetry.subscribe_in_air(), self._on_in_air))
         try:
-            self._capacity_mah = float(await asyncio.wait_for(self._param.get_param_float("BAT1_CAPACITY"), 3.0))
-        except Exception as exc:  # noqa: BLE001 - any failure means: read the integer percent instead
+            capacity = await asyncio.wait_for(self._param.get_param_float("BAT1_CAPACITY"), 3.0)
+            self._capacity_mah = float(capacity)
+        except Exception as exc:  # any failure means: read the integer percent instead
             log.info("BAT1_CAPACITY unavailable (%s); battery read from battery_remaining (1 %% steps)", exc)
             self._capacity_mah = None
 
@@ -197,7 +198,7 @@ class MavsdkVehicle:
     async def takeoff(self, altitude_m: float) -> None:
         try:
             await self._action.set_takeoff_altitude(float(altitude_m))
-        except Exception as exc:  # noqa: BLE001 - an autopilot without the parameter uses its own default
+        except Exception as exc:  # an autopilot without the parameter takes off to its own default
             log.warning("could not set the takeoff altitude to %.1f m: %s", altitude_m, exc)
         await self._command("takeoff", self._action.takeoff())
 
@@ -207,12 +208,16 @@ class MavsdkVehicle:
     async def hold(self) -> None:
         await self._command("hold", self._action.hold())
 
-    async def start_offboard(self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float) -> None:
+    async def start_offboard(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
         # PX4 (and MAVSDK) refuse OFFBOARD unless a setpoint is already streaming.
         await self.set_velocity_ned(north_mps, east_mps, down_mps, yaw_deg)
         await self._command("offboard start", self._offboard.start())
 
-    async def set_velocity_ned(self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float) -> None:
+    async def set_velocity_ned(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
         await self._command(
             "velocity setpoint",
             self._offboard.set_velocity_ned(VelocityNedYaw(north_mps, east_mps, down_mps, yaw_deg)),

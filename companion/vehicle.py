@@ -81,11 +81,15 @@ class Vehicle(Protocol):
         """Hand the vehicle to the autopilot's HOLD (loiter) mode; leaves OFFBOARD if in it."""
         ...
 
-    async def start_offboard(self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float) -> None:
+    async def start_offboard(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
         """Set a first velocity setpoint, then switch to OFFBOARD."""
         ...
 
-    async def set_velocity_ned(self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float) -> None:
+    async def set_velocity_ned(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
         """Send one velocity setpoint (LOCAL_NED frame, yaw in degrees from north)."""
         ...
 

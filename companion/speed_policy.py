@@ -1,0 +1,71 @@
+"""The policy the companion flies: a table `actions[g, e]` of speed levels, numpy only.
+
+Loaded from a policy artifact directory (`policies.artifact`) or from a table export
+(`policies export ART --format table --out FILE.json`); either is refused when it was made for
+another scenario, with a message saying what differs.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from policies.scenario import Scenario
+
+
+class PolicyLoadError(ValueError):
+    """A policy file the companion cannot fly; the message names the file and what is wrong."""
+
+
+def _differences(mine: Any, theirs: Any, prefix: str = "") -> list[str]:
+    if isinstance(mine, dict) and isinstance(theirs, dict):
+        out: list[str] = []
+        for key in sorted(set(mine) | set(theirs)):
+            out += _differences(mine.get(key), theirs.get(key), f"{prefix}{key}." if prefix or key else key)
+        return out
+    if mine != theirs:
+        return [f"{prefix.rstrip('.')}: policy {theirs!r}, scenario {mine!r}"]
+    return []
+
+
+class SpeedPolicy:
+    def __init__(self, actions: NDArray[np.int64], scenario: Scenario, source: str = "<memory>") -> None:
+        expected = (scenario.G, scenario.E + 1)
+        if actions.shape != expected:
+            raise PolicyLoadError(f"{source}: actions have shape {actions.shape}, scenario needs {expected}")
+        if actions[:, 1:].min() < 0 or actions[:, 1:].max() >= scenario.A:
+            raise PolicyLoadError(f"{source}: speed levels outside 0..{scenario.A - 1}")
+        self.actions = actions.astype(np.int64)
+        # Plain nested lists: indexing them is faster than numpy scalar indexing on the hot path.
+        self._table: list[list[int]] = self.actions.tolist()
+        self.source = source
+
+    def speed_level(self, global_location: int, energy: int) -> int:
+        """The level to fly from (g, e), e ≥ 1."""
+        return self._table[global_location][energy]
+
+    @classmethod
+    def load(cls, path: str | Path, scenario: Scenario) -> SpeedPolicy:
+        p = Path(path)
+        if p.is_dir():
+            from policies.artifact import ArtifactError, read_artifact
+
+            try:
+                artifact = read_artifact(p, scenario)
+            except ArtifactError as exc:
+                raise PolicyLoadError(f"{p}: {exc}") from None
+            return cls(np.asarray(artifact.actions), scenario, str(p))
+        try:
+            document = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise PolicyLoadError(f"{p}: cannot read a policy table ({exc})") from None
+        if not isinstance(document, dict) or "actions" not in document or "scenario" not in document:
+            raise PolicyLoadError(f"{p}: not a policy table (expected keys 'scenario' and 'actions')")
+        differences = _differences(scenario.to_dict(), document["scenario"])
+        if differences:
+            raise PolicyLoadError(f"{p}: made for another scenario: {'; '.join(differences)}")
+        return cls(np.asarray(document["actions"], dtype=np.int64), scenario, str(p))

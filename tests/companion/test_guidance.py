@@ -1,0 +1,96 @@
+"""Speed level → setpoint: along the tangent, pulled back onto the route, and always within limits."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from policies.scenario import load
+
+from companion.guidance import MAX_VERTICAL_MPS, Guidance, Limits, Setpoint, SlotPlan, clamp
+
+PAPER = load("paper")  # square of 60 m sides, flown north first; speeds 5, 10, 15; altitude 20 m
+
+
+def test_on_the_route_on_time_the_setpoint_is_the_level_speed_along_the_tangent() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(start_s=10.0, start_along_m=12.5, speed_mps=10.0, duration_s=1.0)
+    sp = guidance.along_route(plan, now_s=10.5, north_m=17.5, east_m=0.0, down_m=-20.0, along_m=17.5)
+    assert (sp.north_mps, sp.east_mps, sp.down_mps) == pytest.approx((10.0, 0.0, 0.0))
+    assert sp.yaw_deg == pytest.approx(0.0)
+    # Second leg: flying east.
+    sp = guidance.along_route(SlotPlan(0.0, 70.0, 5.0, 1.0), 0.0, 60.0, 10.0, -20.0, 70.0)
+    assert (sp.north_mps, sp.east_mps) == pytest.approx((0.0, 5.0))
+    assert sp.yaw_deg == pytest.approx(90.0)
+
+
+def test_cross_track_error_pulls_back_onto_the_route_and_altitude_is_held() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(0.0, 30.0, 5.0, 1.0)
+    sp = guidance.along_route(plan, 0.0, north_m=30.0, east_m=-2.0, down_m=-18.0, along_m=30.0)
+    assert sp.east_mps > 0  # back toward east = 0
+    assert sp.north_mps == pytest.approx(5.0)
+    assert sp.down_mps < 0  # climb back to 20 m
+
+
+def test_a_lagging_uav_speeds_up_and_one_ahead_never_flies_backwards() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(0.0, 30.0, 5.0, 1.0)
+    behind = guidance.along_route(plan, 0.5, 30.0, 0.0, -20.0, along_m=30.0)  # reference at 32.5
+    assert behind.north_mps > 5.0
+    ahead = guidance.along_route(plan, 0.0, 45.0, 0.0, -20.0, along_m=45.0)
+    assert ahead.north_mps >= 0.0
+
+
+def test_the_route_wraps_at_the_last_corner() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(0.0, 238.0, 5.0, 1.0)  # 2 m before the end of the closed route
+    sp = guidance.along_route(plan, 1.0, north_m=0.0, east_m=1.0, down_m=-20.0, along_m=239.0)
+    # The last leg flies west to the first corner; the reference (243 m = 3 m into the next round)
+    # is 4 m ahead, not 236 m behind.
+    assert sp.east_mps == pytest.approx(-9.0)
+    assert sp.north_mps == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize(
+    "setpoint",
+    [Setpoint(100.0, 0.0, 0.0, 0.0), Setpoint(30.0, -40.0, 20.0, 10.0), Setpoint(0.0, 0.0, -50.0, 0.0)],
+)
+def test_every_setpoint_is_clamped_to_the_scenario_limits(setpoint: Setpoint) -> None:
+    limits = Limits.of(PAPER)
+    assert limits.max_speed_mps == 15.0
+    out = clamp(setpoint, limits)
+    assert math.hypot(out.north_mps, out.east_mps) <= 15.0 + 1e-9
+    assert abs(out.down_mps) <= MAX_VERTICAL_MPS
+    # Direction is kept.
+    if math.hypot(setpoint.north_mps, setpoint.east_mps) > 0:
+        assert math.atan2(out.east_mps, out.north_mps) == pytest.approx(
+            math.atan2(setpoint.east_mps, setpoint.north_mps))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_setpoint_that_is_not_finite_becomes_a_hover(bad: float) -> None:
+    out = clamp(Setpoint(bad, 3.0, 1.0, bad), Limits.of(PAPER))
+    assert (out.north_mps, out.east_mps, out.down_mps, out.yaw_deg) == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_far_away_guidance_never_exceeds_the_limits() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(0.0, 0.0, 15.0, 1.0)
+    for north, east, down in [(500.0, -300.0, -200.0), (-1e6, 1e6, 0.0), (30.0, 30.0, -20.0)]:
+        along = guidance.route.project(north, east).along_m
+        sp = guidance.along_route(plan, 0.5, north, east, down, along)
+        assert math.hypot(sp.north_mps, sp.east_mps) <= 15.0 + 1e-9
+        assert abs(sp.down_mps) <= MAX_VERTICAL_MPS
+        sp = guidance.to_point(0.0, 0.0, north, east, down)
+        assert math.hypot(sp.north_mps, sp.east_mps) <= 15.0 + 1e-9
+
+
+def test_flying_to_a_point_slows_down_near_it() -> None:
+    guidance = Guidance(PAPER)
+    far = guidance.to_point(30.0, 30.0, 0.0, 0.0, -20.0)
+    near = guidance.to_point(30.0, 30.0, 29.0, 30.0, -20.0)
+    there = guidance.to_point(30.0, 30.0, 30.0, 30.0, -20.0)
+    assert math.hypot(far.north_mps, far.east_mps) == pytest.approx(15.0)
+    assert 0 < near.north_mps < 15.0 and near.east_mps == pytest.approx(0.0)
+    assert (there.north_mps, there.east_mps) == (0.0, 0.0)

@@ -1,0 +1,60 @@
+"""The return-to-charge state machine, phase by phase, against hand-made observations."""
+
+from __future__ import annotations
+
+from policies.scenario import load
+
+from companion.return_to_charge import Do, Observation, Phase, ReturnToCharge, RoutePoint
+
+TINY = load("tiny")  # station at (5, 5), altitude 10 m
+LEFT = RoutePoint(global_location=3, along_m=17.5, north_m=10.0, east_m=7.5)
+
+
+def obs(north: float, east: float, *, down: float = -10.0, speed: float = 0.0, in_air: bool = True,
+        full: bool = False) -> Observation:
+    return Observation(north, east, down, speed, in_air, full)
+
+
+def test_a_full_cycle_returns_to_the_point_left() -> None:
+    rtc = ReturnToCharge(TINY, LEFT)
+    assert [e.phase for e in rtc.take_events()] == [Phase.TO_STATION]
+
+    step = rtc.step(obs(10.0, 7.5))
+    assert step.do is Do.FLY_TO and (step.target_north_m, step.target_east_m) == (5.0, 5.0)
+    # Over the station but still moving: not yet.
+    assert rtc.step(obs(5.0, 5.0, speed=3.0)).do is Do.FLY_TO
+    assert rtc.step(obs(5.2, 5.1)).do is Do.LAND
+    assert rtc.phase is Phase.LANDING
+    assert rtc.step(obs(5.2, 5.1, down=-4.0)).do is Do.WAIT
+    assert rtc.step(obs(5.2, 5.1, down=0.0, in_air=False)).do is Do.WAIT
+    assert rtc.phase is Phase.CHARGING
+    assert rtc.step(obs(5.2, 5.1, down=0.0, in_air=False)).do is Do.WAIT
+    assert rtc.step(obs(5.2, 5.1, down=0.0, in_air=False, full=True)).do is Do.TAKE_OFF
+    assert rtc.phase is Phase.TAKING_OFF
+    assert rtc.step(obs(5.2, 5.1, down=-5.0, full=True)).do is Do.WAIT
+    step = rtc.step(obs(5.2, 5.1, down=-9.5, full=True))
+    assert step.do is Do.FLY_TO and (step.target_north_m, step.target_east_m) == (10.0, 7.5)
+    assert rtc.step(obs(8.0, 6.5, full=True)).do is Do.FLY_TO
+    assert rtc.step(obs(10.0, 7.4, full=True)).do is Do.RESUME
+    assert rtc.phase is Phase.RESUMED
+
+    events = rtc.take_events()
+    assert [e.phase for e in events] == [Phase.LANDING, Phase.CHARGING, Phase.TAKING_OFF, Phase.TO_ROUTE,
+                                         Phase.RESUMED]
+    assert events[-1].details["g"] == 3
+    assert rtc.take_events() == []
+
+
+def test_charging_waits_for_the_swap_however_long() -> None:
+    rtc = ReturnToCharge(TINY, LEFT)
+    rtc.step(obs(5.0, 5.0))
+    rtc.step(obs(5.0, 5.0, down=0.0, in_air=False))
+    for _ in range(100):
+        assert rtc.step(obs(5.0, 5.0, down=0.0, in_air=False)).do is Do.WAIT
+    assert rtc.phase is Phase.CHARGING
+
+
+def test_landing_is_commanded_once() -> None:
+    rtc = ReturnToCharge(TINY, LEFT)
+    dos = [rtc.step(obs(5.0, 5.0, down=d)).do for d in (-10.0, -8.0, -6.0, -2.0)]
+    assert dos == [Do.LAND, Do.WAIT, Do.WAIT, Do.WAIT]
