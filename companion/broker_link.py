@@ -6,6 +6,7 @@ on their own, so that a broker outage seen by one never stalls the others or the
 
 from __future__ import annotations
 
+import asyncio
 import random
 import ssl
 from dataclasses import dataclass
@@ -96,6 +97,15 @@ def make_client(
         timeout=timeout,
         tls_context=ssl.create_default_context() if broker.tls else None,
     )
+
+
+async def until_disconnected(client: aiomqtt.Client) -> None:
+    """Return when the connection of `client` ends (raising the reason, if it was not a clean end).
+
+    aiomqtt 2.5 notices a dropped link only inside its own calls; a client that waits on something of
+    its own (the reporter waits for reports to send) watches this instead, so it learns of the drop.
+    """
+    await asyncio.shield(client._disconnected)
 
 
 def settle(client: aiomqtt.Client) -> None:
