@@ -1,0 +1,391 @@
+"""The mock autopilot: wires the vehicle, its MAVLink links, the world and the faults, and runs them.
+
+One asyncio loop: datagrams are handled as they arrive; a tick at a modest wall rate advances
+the world, opens slots (IoT draws, the ground-truth record), and sends the streams that are due.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import random
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from policies.air import RouteGeometry, energy_units, global_location
+from policies.scenario import Scenario
+from sitl_mock.battery import Battery
+from sitl_mock.clock import WorldClock
+from sitl_mock.commands import ACCEPTED, execute
+from sitl_mock.faults import Fault, FaultEffects, FaultSchedule
+from sitl_mock.flight import FlightController
+from sitl_mock.geodesy import Origin
+from sitl_mock.iot import IoTNodes
+from sitl_mock.iot_publisher import BrokerAddress, IoTPublisher
+from sitl_mock.kinematics import Motion
+from sitl_mock.link import Link, LinkAddress, mavlink
+from sitl_mock.params import ParamError, Parameters, px4_parameters
+from sitl_mock.px4_modes import FlightMode
+from sitl_mock.setpoints import SetpointError, parse_local_ned
+from sitl_mock.station import ChargingStation
+from sitl_mock.telemetry import Streams, build
+from sitl_mock.truth_log import SCHEMA, GroundTruthLog
+from sitl_mock.vehicle import Vehicle
+
+log = logging.getLogger("sitl_mock")
+
+# The world advances in ticks of about TICK_WORLD_S, never faster than MAX_TICK_HZ on the wall.
+TICK_WORLD_S = 0.05
+MAX_TICK_HZ = 100.0
+# Longest world step taken at once (a stalled process must not teleport the vehicle).
+MAX_STEP_S = 1.0
+REJECT_REPORT_EVERY_S = 2.0  # wall seconds between reports of rejected setpoints
+DEFAULT_OVER_ROUTE_M = 3.0
+
+SEVERITY = {"offboard_lost": mavlink.MAV_SEVERITY_CRITICAL, "fault": mavlink.MAV_SEVERITY_WARNING,
+            "command_refused": mavlink.MAV_SEVERITY_WARNING,
+            "setpoint_rejected": mavlink.MAV_SEVERITY_WARNING}
+
+
+@dataclass(frozen=True)
+class MockConfig:
+    scenario: Scenario
+    connect: tuple[str, ...] = ("udpout://127.0.0.1:14540",)
+    mqtt: str | None = None
+    speedup: float = 1.0
+    seed: int = 0
+    log_path: Path | None = None
+    faults: tuple[Fault, ...] = ()
+    control_port: int | None = None
+    over_route_m: float = DEFAULT_OVER_ROUTE_M
+    duration_s: float | None = None
+    """World seconds to run; None: until stopped."""
+    start: str = "station"
+    """Where the vehicle boots (on the ground): "station" or "route" (the first route corner)."""
+    battery_capacity_mah: float = 5000.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Autopilot:
+    def __init__(self, config: MockConfig) -> None:
+        self.config = config
+        sc = config.scenario
+        self.scenario = sc
+        self.clock = WorldClock(config.speedup)
+        rng = random.Random(config.seed)
+        # Independent streams, so that e.g. a fault does not change the IoT draws.
+        self.iot = IoTNodes(sc, random.Random(rng.getrandbits(64)))
+        self.station = ChargingStation(sc, random.Random(rng.getrandbits(64)))
+        self.route = RouteGeometry.of(sc)
+        if config.start == "station":
+            start_n, start_e = sc.flight.station_ned
+        elif config.start == "route":
+            start_n, start_e = sc.flight.route_ned[0]
+        else:
+            raise ValueError(f"start {config.start!r}: expected 'station' or 'route'")
+        max_speed = max(12.0, 1.2 * max(sc.uav.speeds_mps))
+        self.params: Parameters = px4_parameters(sc.flight.altitude_m, config.battery_capacity_mah, max_speed)
+        self.battery = Battery(sc, config.battery_capacity_mah)
+        motion = Motion(start_n, start_e, 0.0)
+        self.faults = FaultEffects()
+        self.controller = FlightController(motion, self.battery, self.params, (start_n, start_e, 0.0),
+                                           self._event)
+        self.vehicle = Vehicle(sc, self.clock, self.controller, self.battery, self.params, Origin(),
+                               self.faults)
+        self.streams = Streams(config.speedup)
+        self.schedule = FaultSchedule(list(config.faults))
+        self.publisher = IoTPublisher(BrokerAddress.parse(config.mqtt) if config.mqtt else None)
+        self.truth = GroundTruthLog(config.log_path)
+        self.links = [Link(LinkAddress.parse(url), self._on_message) for url in config.connect]
+        self.slot = -1
+        self.along = 0.0
+        self.last_step = 0.0
+        self.packets_drawn = 0
+        self.packets_suppressed = 0
+        self.slots_over_route = 0
+        self.setpoints_rejected = 0
+        self.commands_refused = 0
+        self._last_reject_report = -math.inf
+        self._stop = asyncio.Event()
+        self.control_port: int | None = None
+
+    # ------------------------------------------------------------------ running
+    async def run(self) -> dict[str, Any]:
+        for link in self.links:
+            await link.open()
+        tasks = [asyncio.create_task(self.publisher.run(), name="iot-publisher")]
+        control = None
+        if self.config.control_port is not None:
+            from sitl_mock.control import open_control_channel
+            control = await open_control_channel(self, self.config.control_port)
+        self.truth.write({"kind": "start", "schema": SCHEMA, "t": 0.0, "scenario": self.scenario.name,
+                          "fingerprint": self.scenario.fingerprint(), "speedup": self.config.speedup,
+                          "seed": self.config.seed, "home_ned": list(self.controller.home),
+                          "station_ned": list(self.scenario.flight.station_ned),
+                          "over_route_m": self.config.over_route_m, "connect": list(self.config.connect),
+                          "mqtt": self.config.mqtt, "control_port": self.control_port})
+        log.info("ready: scenario %s, speedup %g, links %s, mqtt %s, control port %s",
+                 self.scenario.name, self.config.speedup, ", ".join(self.config.connect),
+                 self.config.mqtt or "none", self.control_port)
+        tick_wall = min(max(TICK_WORLD_S / self.config.speedup, 1.0 / MAX_TICK_HZ), TICK_WORLD_S)
+        try:
+            while not self._stop.is_set():
+                self.tick()
+                if self.config.duration_s is not None and self.clock.now() >= self.config.duration_s:
+                    break
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._stop.wait(), timeout=tick_wall)
+        finally:
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            if control is not None:
+                control.close()
+            for link in self.links:
+                link.close()
+            summary = self.summary()
+            self.truth.write({"kind": "summary", "t": round(self.clock.now(), 3), **summary})
+            self.truth.close()
+        return summary
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def tick(self) -> None:
+        now = self.clock.now()
+        dt = min(now - self.last_step, MAX_STEP_S)
+        self.last_step = now
+        for fault in self.schedule.due(now):
+            self.apply_fault(fault, now)
+        down = self.faults.link_down(now)
+        for link in self.links:
+            link.down = down
+        self.controller.battery_known = self.vehicle.battery_known()
+        if dt > 0:
+            self.controller.step(now, dt)
+        m = self.controller.motion
+        swapped = self.station.step(now, m.north, m.east, m.on_ground, self.controller.armed,
+                                    self.battery.fraction >= 1.0)
+        if swapped is not None:
+            self.battery.swap()
+            self._event("battery_swapped", f"Battery swapped after {swapped} slots", {"slots": swapped})
+        slot = math.floor(now / self.scenario.uav.slot_s)
+        if slot > self.slot:
+            self.slot = slot
+            self.open_slot(slot, now)
+        wall = self.clock.wall()
+        for msg_id in self.streams.due(wall):
+            self.broadcast(msg_id)
+
+    # ------------------------------------------------------------------ slots and IoT
+    def open_slot(self, slot: int, now: float) -> None:
+        m = self.controller.motion
+        proj = self.route.project(m.north, m.east, self.along)
+        self.along = proj.along_m
+        g = global_location(self.scenario, proj.along_m)
+        cell, location = g // self.scenario.L, g % self.scenario.L
+        airborne = not m.on_ground
+        over_route = airborne and proj.cross_m <= self.config.over_route_m
+        packets = []
+        if over_route:
+            self.slots_over_route += 1
+            drawn = self.iot.send(cell, slot, now)
+            if self.faults.iot_stopped(now):
+                self.packets_suppressed += len(drawn)
+            else:
+                packets = drawn
+                self.packets_drawn += len(drawn)
+                self.publisher.offer(drawn)
+        c = self.controller
+        self.truth.write({
+            "kind": "slot", "t": round(now, 3), "slot": slot, "wall": round(self.clock.wall(), 3),
+            "north": round(m.north, 3), "east": round(m.east, 3), "down": round(m.down, 3),
+            "vn": round(m.vn, 3), "ve": round(m.ve, 3), "vd": round(m.vd, 3),
+            "speed_mps": round(m.ground_speed, 3), "cmd_speed_mps": round(c.commanded_speed, 3),
+            "mode": c.mode.label, "armed": c.armed, "landed_state": c.landed_state.name,
+            "battery": round(self.battery.fraction, 6), "battery_reported": self.vehicle.battery_known(),
+            "energy_units": energy_units(self.scenario, self.battery.fraction),
+            "along_m": round(proj.along_m, 3), "cross_m": round(proj.cross_m, 3),
+            "g": g, "cell": cell, "location": location, "over_route": over_route,
+            "station_m": round(self.station.distance(m.north, m.east), 3),
+            "packets_slot": len(packets), "packets_published": self.publisher.published,
+            "packets_unpublished": self.publisher.unpublished,
+        })
+
+    # ------------------------------------------------------------------ faults
+    def apply_fault(self, fault: Fault, now: float) -> None:
+        f, kind = self.faults, fault.kind
+        details: dict[str, Any] = dict(fault.args)
+        if kind == "link_drop":
+            f.link_down_until = now + fault.arg("duration_s")
+        elif kind == "gps_glitch":
+            f.gps_offset = (fault.arg("north_m"), fault.arg("east_m"))
+            f.gps_until = now + fault.arg("duration_s")
+        elif kind == "battery_unknown":
+            f.battery_unknown_until = now + fault.arg("duration_s")
+        elif kind == "battery_jump":
+            before = self.battery.fraction
+            to = fault.args.get("to")
+            self.battery.set_fraction(to if to is not None else before + fault.args["by"])
+            details.update(before=round(before, 6), after=round(self.battery.fraction, 6))
+        elif kind == "pilot_takeover":
+            self.controller.set_mode(FlightMode.POSCTL, now, "pilot")
+        elif kind == "iot_stop":
+            f.iot_stopped_until = now + fault.arg("duration_s")
+        # The event is logged even while the link is down; STATUSTEXT then goes nowhere.
+        self._event("fault", f"Fault injected: {kind}", {"fault": kind, **details})
+
+    # ------------------------------------------------------------------ events
+    def _event(self, kind: str, text: str, fields: dict[str, Any]) -> None:
+        now = self.clock.now()
+        self.truth.write({"kind": "event", "t": round(now, 3), "event": kind, "text": text, **fields})
+        log.info("[t=%.1f] %s", now, text)
+        severity = SEVERITY.get(kind, mavlink.MAV_SEVERITY_INFO)
+        for link in self.links:
+            link.send(link.mav.statustext_encode(severity, text[:50].encode()))
+
+    def broadcast(self, msg_id: int) -> None:
+        for link in self.links:
+            try:
+                msg = build(msg_id, self.vehicle, link.mav)
+                if msg is not None:
+                    link.send(msg)
+            except Exception:  # one bad field must not stop the vehicle's other messages
+                log.exception("could not send message %d", msg_id)
+
+    # ------------------------------------------------------------------ incoming MAVLink
+    def _on_message(self, link: Link, msg: Any) -> None:
+        kind = msg.get_type()
+        handler = _MESSAGE_HANDLERS.get(kind)
+        if handler is not None:
+            handler(self, link, msg)
+
+    def _for_us(self, msg: Any) -> bool:
+        return msg.target_system in (0, 1) and getattr(msg, "target_component", 0) in (0, 1)
+
+    def _command(self, link: Link, msg: Any, params: list[float]) -> None:
+        if not self._for_us(msg):
+            return
+        outcome = execute(int(msg.command), params, self.vehicle, self.streams)
+        ack = link.mav.command_ack_encode(msg.command, outcome.result, 0, 0, msg.get_srcSystem(),
+                                          msg.get_srcComponent())
+        link.send(ack)
+        if outcome.result != ACCEPTED:
+            self.commands_refused += 1
+            if outcome.result != mavlink.MAV_RESULT_UNSUPPORTED:
+                self._event("command_refused", outcome.reason or "refused",
+                            {"command": int(msg.command), "result": outcome.result})
+            else:
+                log.debug("unsupported command %d", msg.command)
+        if outcome.then_send is not None:
+            reply = build(outcome.then_send, self.vehicle, link.mav)
+            if reply is not None:
+                link.send(reply)
+
+    def on_command_long(self, link: Link, msg: Any) -> None:
+        self._command(link, msg, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                                  msg.param7])
+
+    def on_command_int(self, link: Link, msg: Any) -> None:
+        self._command(link, msg, [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y),
+                                  msg.z])
+
+    def on_setpoint(self, link: Link, msg: Any) -> None:
+        if not self._for_us(msg):
+            return
+        now = self.clock.now()
+        try:
+            setpoint = parse_local_ned(msg, self.controller.motion.yaw)
+        except SetpointError as exc:
+            self.setpoints_rejected += 1
+            wall = self.clock.wall()
+            if wall - self._last_reject_report >= REJECT_REPORT_EVERY_S:
+                self._last_reject_report = wall
+                self._event("setpoint_rejected", f"Setpoint rejected: {exc}",
+                            {"reason": str(exc), "rejected_total": self.setpoints_rejected})
+            return
+        self.controller.offer_setpoint(setpoint, now)
+
+    def on_unsupported_setpoint(self, link: Link, msg: Any) -> None:
+        if not self._for_us(msg):
+            return
+        self.setpoints_rejected += 1
+        wall = self.clock.wall()
+        if wall - self._last_reject_report >= REJECT_REPORT_EVERY_S:
+            self._last_reject_report = wall
+            reason = f"{msg.get_type()} unsupported"
+            self._event("setpoint_rejected", f"Setpoint rejected: {reason}",
+                        {"reason": reason, "rejected_total": self.setpoints_rejected})
+
+    def on_param_request_read(self, link: Link, msg: Any) -> None:
+        if not self._for_us(msg):
+            return
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+        if 0 <= msg.param_index < len(self.params.order):
+            name = self.params.order[msg.param_index]
+        if name in self.params:
+            self._send_param(link, name)
+        # PX4 stays silent about parameters it lacks; so does the mock.
+
+    def on_param_request_list(self, link: Link, msg: Any) -> None:
+        if self._for_us(msg):
+            for name in self.params.order:
+                self._send_param(link, name)
+
+    def on_param_set(self, link: Link, msg: Any) -> None:
+        if not self._for_us(msg):
+            return
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+        spec = self.params.specs.get(name)
+        if spec is None:
+            log.warning("PARAM_SET of unknown parameter %r ignored", name)
+            return
+        try:
+            value = self.params.set(name, Parameters.from_wire(spec, msg.param_value, msg.param_type))
+            self._event("param_set", f"Param {name} = {value:g}", {"param": name, "value": value})
+        except ParamError as exc:
+            self._event("command_refused", f"PARAM_SET refused: {exc}", {"param": name})
+        self._send_param(link, name)
+
+    def _send_param(self, link: Link, name: str) -> None:
+        value, kind = self.params.wire_value(name)
+        link.send(link.mav.param_value_encode(name.encode(), value, kind, len(self.params.order),
+                                              self.params.index(name)))
+
+    def on_timesync(self, link: Link, msg: Any) -> None:
+        if msg.tc1 == 0:
+            link.send(link.mav.timesync_encode(int(self.clock.now() * 1e9), msg.ts1))
+
+    # ------------------------------------------------------------------ reports
+    def status(self) -> dict[str, Any]:
+        m, c = self.controller.motion, self.controller
+        return {"t": round(self.clock.now(), 3), "slot": self.slot, "mode": c.mode.label, "armed": c.armed,
+                "landed_state": c.landed_state.name, "north": round(m.north, 3), "east": round(m.east, 3),
+                "down": round(m.down, 3), "speed_mps": round(m.ground_speed, 3),
+                "battery": round(self.battery.fraction, 6),
+                "energy_units": energy_units(self.scenario, self.battery.fraction), **self.summary()}
+
+    def summary(self) -> dict[str, Any]:
+        return {"slots": self.slot + 1, "slots_over_route": self.slots_over_route,
+                "packets_drawn": self.packets_drawn, "packets_published": self.publisher.published,
+                "packets_unpublished": self.publisher.unpublished,
+                "packets_pending": self.publisher.pending(), "packets_suppressed": self.packets_suppressed,
+                "battery_swaps": self.station.swaps, "setpoints_rejected": self.setpoints_rejected,
+                "commands_refused": self.commands_refused,
+                "bad_mavlink": sum(link.bad_count for link in self.links)}
+
+
+_MESSAGE_HANDLERS = {
+    "COMMAND_LONG": Autopilot.on_command_long,
+    "COMMAND_INT": Autopilot.on_command_int,
+    "SET_POSITION_TARGET_LOCAL_NED": Autopilot.on_setpoint,
+    "SET_POSITION_TARGET_GLOBAL_INT": Autopilot.on_unsupported_setpoint,
+    "SET_ATTITUDE_TARGET": Autopilot.on_unsupported_setpoint,
+    "PARAM_REQUEST_READ": Autopilot.on_param_request_read,
+    "PARAM_REQUEST_LIST": Autopilot.on_param_request_list,
+    "PARAM_SET": Autopilot.on_param_set,
+    "TIMESYNC": Autopilot.on_timesync,
+}

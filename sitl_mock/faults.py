@@ -1,0 +1,138 @@
+"""Faults on request, for the companion's tests: scheduled on the command line or sent at run time.
+
+Every fault is a `Fault(kind, at_s, args)`; times and durations are world seconds. Kinds:
+
+- `link_drop` (`duration_s`, default 5): the MAVLink links go silent both ways.
+- `gps_glitch` (`north_m`, `east_m`, default 30, 0; `duration_s`, default 10): reported positions
+  jump by the offset; the true position does not move.
+- `battery_unknown` (`duration_s`, default 10): the battery reports -1 % and unknown readings.
+- `battery_jump` (`to`, a fraction, or `by`, a signed change of fraction): the true charge jumps.
+- `pilot_takeover`: a pilot switches the vehicle to POSCTL (holds position, sticks centred).
+- `iot_stop` (`duration_s`, default forever): the IoT nodes stop sending.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+KINDS: dict[str, dict[str, float]] = {
+    "link_drop": {"duration_s": 5.0},
+    "gps_glitch": {"north_m": 30.0, "east_m": 0.0, "duration_s": 10.0},
+    "battery_unknown": {"duration_s": 10.0},
+    "battery_jump": {"to": math.nan, "by": math.nan},
+    "pilot_takeover": {},
+    "iot_stop": {"duration_s": math.inf},
+}
+
+
+class FaultError(ValueError):
+    """A fault request that cannot be understood; the message says what and where."""
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    at_s: float | None
+    """World time to start; None: at once."""
+    args: dict[str, float] = field(default_factory=dict)
+
+    def arg(self, name: str) -> float:
+        return self.args.get(name, KINDS[self.kind][name])
+
+
+def _checked(kind: str, at_s: float | None, args: dict[str, Any], where: str) -> Fault:
+    if kind not in KINDS:
+        raise FaultError(f"{where}: unknown fault {kind!r} (expected one of {', '.join(KINDS)})")
+    clean: dict[str, float] = {}
+    for name, value in args.items():
+        if name not in KINDS[kind]:
+            allowed = ", ".join(KINDS[kind]) or "none"
+            raise FaultError(f"{where}: {kind} takes no argument {name!r} (arguments: {allowed})")
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise FaultError(f"{where}: {kind} {name}={value!r} is not a number") from None
+        if math.isnan(number) or (name == "duration_s" and number < 0):
+            raise FaultError(f"{where}: {kind} {name}={value!r} is not a valid value")
+        clean[name] = number
+    if kind == "battery_jump" and ("to" in clean) == ("by" in clean):
+        raise FaultError(f"{where}: battery_jump needs exactly one of to=FRACTION or by=CHANGE")
+    if at_s is not None and not (math.isfinite(at_s) and at_s >= 0):
+        raise FaultError(f"{where}: start time {at_s!r} must be a non-negative number of seconds")
+    return Fault(kind, at_s, clean)
+
+
+def parse_schedule_entry(text: str) -> Fault:
+    """`AT:KIND[:NAME=VALUE,...]`, e.g. `30:link_drop:duration_s=5` or `12:pilot_takeover`."""
+    where = f"--fault {text!r}"
+    parts = text.split(":", 2)
+    if len(parts) < 2:
+        raise FaultError(f"{where}: expected AT:KIND[:NAME=VALUE,...]")
+    try:
+        at_s = float(parts[0])
+    except ValueError:
+        raise FaultError(f"{where}: start time {parts[0]!r} is not a number") from None
+    args: dict[str, Any] = {}
+    if len(parts) == 3 and parts[2]:
+        for item in parts[2].split(","):
+            name, eq, value = item.partition("=")
+            if not eq:
+                raise FaultError(f"{where}: argument {item!r} is not NAME=VALUE")
+            args[name.strip()] = value.strip()
+    return _checked(parts[1].strip(), at_s, args, where)
+
+
+def parse_request(request: dict[str, Any], where: str = "control") -> Fault:
+    """A control-channel request `{"fault": KIND, "at": S (optional), NAME: VALUE, ...}`."""
+    kind = request.get("fault")
+    if not isinstance(kind, str):
+        raise FaultError(f"{where}: a fault request needs \"fault\": KIND")
+    at = request.get("at")
+    if at is not None and (isinstance(at, bool) or not isinstance(at, int | float)):
+        raise FaultError(f"{where}: \"at\" must be a number of world seconds, got {at!r}")
+    args = {k: v for k, v in request.items() if k not in ("fault", "at")}
+    return _checked(kind, None if at is None else float(at), args, where)
+
+
+@dataclass
+class FaultEffects:
+    """What the active faults do at a moment; the autopilot asks every step."""
+
+    link_down_until: float = -math.inf
+    gps_offset: tuple[float, float] = (0.0, 0.0)
+    gps_until: float = -math.inf
+    battery_unknown_until: float = -math.inf
+    iot_stopped_until: float = -math.inf
+
+    def link_down(self, now: float) -> bool:
+        return now < self.link_down_until
+
+    def gps_glitch(self, now: float) -> tuple[float, float]:
+        return self.gps_offset if now < self.gps_until else (0.0, 0.0)
+
+    def battery_unknown(self, now: float) -> bool:
+        return now < self.battery_unknown_until
+
+    def iot_stopped(self, now: float) -> bool:
+        return now < self.iot_stopped_until
+
+
+class FaultSchedule:
+    """Pending faults in start order; `due(now)` hands over those whose time has come."""
+
+    def __init__(self, faults: list[Fault]) -> None:
+        self._pending = sorted(faults, key=lambda f: f.at_s or 0.0)
+
+    def add(self, fault: Fault) -> None:
+        self._pending.append(fault)
+        self._pending.sort(key=lambda f: f.at_s or 0.0)
+
+    def due(self, now: float) -> list[Fault]:
+        ready = [f for f in self._pending if (f.at_s or 0.0) <= now]
+        self._pending = [f for f in self._pending if (f.at_s or 0.0) > now]
+        return ready
+
+    def __len__(self) -> int:
+        return len(self._pending)

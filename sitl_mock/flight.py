@@ -1,0 +1,302 @@
+"""Flight modes that behave like PX4's, seen from outside: arming, takeoff, hold, offboard, RTL, land.
+
+The controller turns the current mode into a velocity target for `kinematics.step`, keeps the
+offboard setpoint timer and failsafe, detects landing and disarms the way PX4's commander does.
+Times are world seconds.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from sitl_mock.battery import Battery
+from sitl_mock.kinematics import Limits, Motion, step
+from sitl_mock.params import Parameters
+from sitl_mock.px4_modes import FlightMode
+from sitl_mock.setpoints import Setpoint
+
+ARRIVED_M = 0.3
+TAKEOFF_SPEED_MPS = 1.5
+# Below this height LAND and RTL descend at MPC_LAND_SPEED (PX4's MPC_LAND_ALT2).
+SLOW_DESCENT_HEIGHT_M = 5.0
+POSITION_GAIN = 1.0  # 1/s: speed asked per metre of position error
+FORCE_MAGIC = 21196  # param2 of COMPONENT_ARM_DISARM that skips the checks
+
+# What COM_OBL_RC_ACT asks for when offboard setpoints stop (PX4's numbering); the mock has no
+# RC sticks, so Position, Altitude and Manual all hold position in POSCTL, as with centred sticks.
+OFFBOARD_LOSS_MODE = {0: FlightMode.POSCTL, 1: FlightMode.POSCTL, 2: FlightMode.POSCTL, 3: FlightMode.RTL,
+                      4: FlightMode.LAND, 5: FlightMode.HOLD, 6: FlightMode.LAND, 7: FlightMode.LAND}
+
+
+class LandedState(enum.IntEnum):
+    """MAV_LANDED_STATE."""
+
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class CommandRefusedError(Exception):
+    """A command the vehicle will not carry out now; `result` is the MAV_RESULT to answer with."""
+
+    def __init__(self, reason: str, result: int = 1) -> None:  # 1 = TEMPORARILY_REJECTED
+        super().__init__(reason)
+        self.reason = reason
+        self.result = result
+
+
+EventSink = Callable[[str, str, dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class Target:
+    """What the controller asks of the vehicle this step."""
+
+    velocity: tuple[float, float, float]
+    yaw: float | None
+
+
+class FlightController:
+    def __init__(self, motion: Motion, battery: Battery, params: Parameters,
+                 home: tuple[float, float, float], on_event: EventSink) -> None:
+        self.motion = motion
+        self.battery = battery
+        self.params = params
+        self.home = home
+        self.on_event = on_event
+        self.mode = FlightMode.HOLD
+        self.armed = False
+        self.setpoint: Setpoint | None = None
+        self.setpoint_time = -math.inf
+        self.setpoints_received = 0
+        self.hold_point = (motion.north, motion.east, motion.down)
+        self.takeoff_height = params["MIS_TAKEOFF_ALT"]
+        self.rtl_phase = "climb"
+        self.rtl_height = 0.0
+        self.battery_known = True
+        self._armed_at = 0.0
+        self._flew_since_arming = False
+        self._on_ground_since: float | None = None
+        self._was_airborne = not motion.on_ground
+        self.target = Target((0.0, 0.0, 0.0), None)
+
+    # ------------------------------------------------------------------ commands
+    def arm(self, now: float, force: bool = False) -> None:
+        if self.armed:
+            return
+        if not force:
+            reason = self.arming_refusal(now)
+            if reason:
+                raise CommandRefusedError(f"Arming denied: {reason}")
+        self.armed = True
+        self._armed_at = now
+        self._flew_since_arming = not self.motion.on_ground
+        self._on_ground_since = now if self.motion.on_ground else None
+        self.hold_point = (self.motion.north, self.motion.east, self.motion.down)
+        self.on_event("armed", "Armed by external command", {"force": force})
+
+    def arming_refusal(self, now: float) -> str | None:
+        """PX4-style pre-arm checks; None when the vehicle may arm."""
+        if not self.battery_known:
+            return "battery state unknown"
+        if self.battery.fraction <= self.battery.scenario.flight.battery_reserve:
+            return f"battery {self.battery.fraction:.0%} at or below the reserve"
+        if self.mode in (FlightMode.RTL, FlightMode.LAND):
+            return f"not armable in {self.mode.label}"
+        if self.mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
+            return "offboard mode without a setpoint stream"
+        return None
+
+    def disarm(self, now: float, force: bool = False, reason: str = "external command") -> None:
+        if not self.armed:
+            return
+        if not self.motion.on_ground and not force:
+            raise CommandRefusedError("Disarming denied: not landed", result=4)  # FAILED
+        self.armed = False
+        self.on_event("disarmed", f"Disarmed by {reason}", {"reason": reason})
+
+    def takeoff(self, now: float, height_m: float | None = None) -> None:
+        if not self.armed:
+            raise CommandRefusedError("Takeoff denied: not armed")
+        self.takeoff_height = height_m if height_m is not None else self.params["MIS_TAKEOFF_ALT"]
+        self._enter(FlightMode.TAKEOFF, now, "command")
+
+    def set_mode(self, mode: FlightMode, now: float, source: str = "command") -> None:
+        if mode is self.mode:
+            return
+        if mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
+            raise CommandRefusedError("Switching to OFFBOARD denied: no setpoint stream")
+        if mode is FlightMode.TAKEOFF:
+            self.takeoff(now)
+            return
+        self._enter(mode, now, source)
+
+    def _enter(self, mode: FlightMode, now: float, source: str) -> None:
+        previous = self.mode
+        self.mode = mode
+        if mode in (FlightMode.HOLD, FlightMode.POSCTL):
+            self.hold_point = self._stopping_point()
+        elif mode is FlightMode.RTL:
+            # Entered on the ground, RTL has nothing to do: PX4 does not take off by itself.
+            self.rtl_phase = "descend" if self.motion.on_ground else "climb"
+            self.rtl_height = max(self.params["RTL_RETURN_ALT"], self.motion.height)
+        elif mode is FlightMode.TAKEOFF:
+            self.hold_point = (self.motion.north, self.motion.east, -self.takeoff_height)
+        self.on_event("mode", f"Mode {previous.label} -> {mode.label} ({source})",
+                      {"from": previous.label, "to": mode.label, "source": source})
+
+    # ------------------------------------------------------------------ offboard setpoints
+    def offer_setpoint(self, setpoint: Setpoint, now: float) -> None:
+        self.setpoint = setpoint
+        self.setpoint_time = now
+        self.setpoints_received += 1
+
+    def setpoint_fresh(self, now: float) -> bool:
+        return self.setpoint is not None and now - self.setpoint_time <= self.params["COM_OF_LOSS_T"]
+
+    # ------------------------------------------------------------------ the control step
+    def step(self, now: float, dt: float) -> None:
+        if self.mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
+            action = int(self.params["COM_OBL_RC_ACT"])
+            age = now - self.setpoint_time
+            self.on_event("offboard_lost", f"Failsafe: offboard control lost (no setpoint for {age:.1f} s)",
+                          {"age_s": round(age, 3), "action": action})
+            self._enter(OFFBOARD_LOSS_MODE.get(action, FlightMode.LAND), now, "failsafe")
+        self.target = self._mode_target() if self.armed else Target((0.0, 0.0, 0.0), None)
+        limits = Limits(self.params["MPC_XY_VEL_MAX"], self.params["MPC_Z_VEL_MAX_UP"],
+                        self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_ACC_HOR"])
+        motors_on = self.armed
+        # An armed vehicle on the ground that is not asked to climb stays put with idling motors.
+        step(self.motion, dt, self.target.velocity, limits, self.target.yaw, motors_on)
+        airborne = not self.motion.on_ground
+        speed = math.sqrt(self.motion.vn ** 2 + self.motion.ve ** 2 + self.motion.vd ** 2)
+        self.battery.step(dt, speed, airborne and self.armed)
+        self._landing_logic(now, airborne)
+
+    def _landing_logic(self, now: float, airborne: bool) -> None:
+        if airborne and not self._was_airborne:
+            self._flew_since_arming = True
+            self._on_ground_since = None
+            self.on_event("takeoff_detected", "Takeoff detected", {})
+        elif not airborne and self._was_airborne:
+            self._on_ground_since = now
+            self.on_event("landed", "Landing detected", {"north": round(self.motion.north, 2),
+                                                         "east": round(self.motion.east, 2)})
+        self._was_airborne = airborne
+        reached = abs(self.motion.height - self.takeoff_height) < ARRIVED_M
+        if self.mode is FlightMode.TAKEOFF and self.armed and reached:
+            self._enter(FlightMode.HOLD, now, "takeoff complete")
+        if not self.armed or airborne:
+            return
+        if self._on_ground_since is None:
+            self._on_ground_since = now
+        limit = self.params["COM_DISARM_LAND" if self._flew_since_arming else "COM_DISARM_PRFLT"]
+        if limit >= 0 and now - self._on_ground_since >= limit and not self._asked_to_climb():
+            why = "landed" if self._flew_since_arming else "no takeoff"
+            self.disarm(now, reason=f"auto disarm ({why})")
+
+    def _asked_to_climb(self) -> bool:
+        return self.target.velocity[2] < -0.1
+
+    def _mode_target(self) -> Target:
+        m = self.motion
+        if self.mode in (FlightMode.HOLD, FlightMode.POSCTL):
+            if m.on_ground:
+                return Target((0.0, 0.0, 0.0), None)
+            return self._towards(self.hold_point, self.params["MPC_XY_CRUISE"])
+        if self.mode is FlightMode.TAKEOFF:
+            n, e, d = self.hold_point
+            vd = max(min((d - m.down) * POSITION_GAIN, TAKEOFF_SPEED_MPS), -TAKEOFF_SPEED_MPS)
+            return Target((POSITION_GAIN * (n - m.north), POSITION_GAIN * (e - m.east), vd), None)
+        if self.mode is FlightMode.OFFBOARD:
+            return self._offboard_target()
+        if self.mode is FlightMode.LAND:
+            return self._land_here()
+        return self._rtl_target()
+
+    def _land_here(self) -> Target:
+        m = self.motion
+        if m.on_ground:
+            return Target((0.0, 0.0, 0.0), None)
+        # Brake to a stop over the ground while descending.
+        return Target((0.0, 0.0, self._descent_speed()), None)
+
+    def _descent_speed(self) -> float:
+        if self.motion.height > SLOW_DESCENT_HEIGHT_M:
+            return self.params["MPC_Z_VEL_MAX_DN"]
+        return self.params["MPC_LAND_SPEED"]
+
+    def _rtl_target(self) -> Target:
+        m = self.motion
+        hn, he, _ = self.home
+        if self.rtl_phase == "climb":
+            if m.on_ground and not self.armed:
+                return Target((0.0, 0.0, 0.0), None)
+            if m.height >= self.rtl_height - ARRIVED_M:
+                self.rtl_phase = "return"
+            else:
+                return Target((0.0, 0.0, -self.params["MPC_Z_VEL_MAX_UP"]), None)
+        if self.rtl_phase == "return":
+            if math.hypot(hn - m.north, he - m.east) < ARRIVED_M and m.ground_speed < 0.5:
+                self.rtl_phase = "descend"
+                self.on_event("rtl_descend", "RTL: descending at home", {})
+            else:
+                return self._towards((hn, he, -self.rtl_height), self.params["MPC_XY_CRUISE"])
+        if m.on_ground:
+            return Target((0.0, 0.0, 0.0), None)
+        t = self._towards((hn, he, m.down), self.params["MPC_XY_CRUISE"])
+        return Target((t.velocity[0], t.velocity[1], self._descent_speed()), None)
+
+    def _offboard_target(self) -> Target:
+        sp = self.setpoint
+        assert sp is not None  # OFFBOARD is never entered without a setpoint
+        if sp.position is None:
+            assert sp.velocity is not None
+            return Target(sp.velocity, sp.yaw)
+        t = self._towards(sp.position, self.params["MPC_XY_VEL_MAX"])
+        if sp.velocity is not None:  # feed-forward
+            t = Target(tuple(a + b for a, b in zip(t.velocity, sp.velocity, strict=True)),  # type: ignore[arg-type]
+                       t.yaw)
+        return Target(t.velocity, sp.yaw)
+
+    def _towards(self, point: tuple[float, float, float], cruise: float) -> Target:
+        """Velocity that reaches `point` without overshoot: P control, capped by the braking distance."""
+        m = self.motion
+        dn, de, dd = point[0] - m.north, point[1] - m.east, point[2] - m.down
+        dist = math.hypot(dn, de)
+        speed = min(cruise, POSITION_GAIN * dist, math.sqrt(2.0 * 0.5 * self.params["MPC_ACC_HOR"] * dist))
+        vn, ve = (dn / dist * speed, de / dist * speed) if dist > 1e-6 else (0.0, 0.0)
+        vd = max(min(dd * POSITION_GAIN, self.params["MPC_Z_VEL_MAX_DN"]), -self.params["MPC_Z_VEL_MAX_UP"])
+        return Target((vn, ve, vd), None)
+
+    def _stopping_point(self) -> tuple[float, float, float]:
+        m = self.motion
+        a = self.params["MPC_ACC_HOR"]
+        speed = m.ground_speed
+        reach = speed / (2.0 * a)  # distance per unit velocity to brake at a
+        down = m.down if not m.on_ground else 0.0
+        return (m.north + m.vn * reach, m.east + m.ve * reach, down)
+
+    # ------------------------------------------------------------------ reports
+    @property
+    def landed_state(self) -> LandedState:
+        if self.motion.on_ground:
+            return LandedState.ON_GROUND
+        if self.mode is FlightMode.TAKEOFF:
+            return LandedState.TAKEOFF
+        if self.mode is FlightMode.LAND or (self.mode is FlightMode.RTL and self.rtl_phase == "descend"):
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    @property
+    def commanded_speed(self) -> float:
+        """Horizontal speed asked for: the offboard setpoint's in OFFBOARD, the mode's own otherwise."""
+        sp = self.setpoint
+        if self.mode is FlightMode.OFFBOARD and sp is not None and sp.velocity is not None:
+            return math.hypot(sp.velocity[0], sp.velocity[1])
+        return math.hypot(self.target.velocity[0], self.target.velocity[1])

@@ -1,0 +1,105 @@
+"""Publishes the IoT nodes' packets over MQTT (QoS 1) and counts what reached the broker.
+
+A packet counts as *published* once the broker acknowledged it (PUBACK). While the broker is
+down or unset, packets are counted as *unpublished* and dropped: they never existed for the
+companion, and the mock keeps flying. The connection is retried every `RETRY_S` wall seconds.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from dataclasses import dataclass
+from urllib.parse import urlsplit
+
+import aiomqtt
+
+from sitl_mock.iot import Packet
+
+log = logging.getLogger(__name__)
+
+RETRY_S = 1.0
+PUBLISH_TIMEOUT_S = 5.0
+BATCH = 200
+
+
+@dataclass(frozen=True)
+class BrokerAddress:
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, url: str) -> BrokerAddress:
+        """`mqtt://HOST[:PORT]` (port 1883 by default)."""
+        parts = urlsplit(url)
+        if parts.scheme != "mqtt" or not parts.hostname:
+            raise ValueError(f"--mqtt {url!r}: expected mqtt://HOST[:PORT]")
+        try:
+            port = parts.port or 1883
+        except ValueError:
+            raise ValueError(f"--mqtt {url!r}: the port is not a number") from None
+        return cls(parts.hostname, port)
+
+
+class IoTPublisher:
+    def __init__(self, broker: BrokerAddress | None, client_id: str = "sitl-mock-iot") -> None:
+        self.broker = broker
+        self.client_id = client_id
+        self.published = 0
+        self.unpublished = 0
+        self.connected = False
+        self._queue: asyncio.Queue[Packet] = asyncio.Queue()
+        self._outage_reported = False
+
+    def offer(self, packets: list[Packet]) -> None:
+        """Hand over a slot's packets; never blocks the flight."""
+        if not self.connected:
+            self.unpublished += len(packets)
+            return
+        for p in packets:
+            self._queue.put_nowait(p)
+
+    async def run(self) -> None:
+        if self.broker is None:
+            return
+        while True:
+            try:
+                async with aiomqtt.Client(self.broker.host, self.broker.port, identifier=self.client_id,
+                                          timeout=PUBLISH_TIMEOUT_S) as client:
+                    self.connected = True
+                    self._outage_reported = False
+                    log.info("MQTT: connected to %s:%d", self.broker.host, self.broker.port)
+                    await self._publish_forever(client)
+            except aiomqtt.MqttError as exc:
+                self._drop_queue()
+                if not self._outage_reported:
+                    log.warning("MQTT broker %s:%d unreachable (%s); IoT packets are counted as unpublished "
+                                "until it answers", self.broker.host, self.broker.port, exc)
+                    self._outage_reported = True
+            finally:
+                self.connected = False
+            await asyncio.sleep(RETRY_S)
+
+    async def _publish_forever(self, client: aiomqtt.Client) -> None:
+        while True:
+            batch = [await self._queue.get()]
+            while not self._queue.empty() and len(batch) < BATCH:
+                batch.append(self._queue.get_nowait())
+            results = await asyncio.gather(
+                *(client.publish(p.topic, p.payload(), qos=1, timeout=PUBLISH_TIMEOUT_S) for p in batch),
+                return_exceptions=True)
+            failed = [r for r in results if isinstance(r, BaseException)]
+            self.published += len(batch) - len(failed)
+            self.unpublished += len(failed)
+            if failed:
+                raise aiomqtt.MqttError(f"{len(failed)} of {len(batch)} publishes failed: {failed[0]}")
+
+    def _drop_queue(self) -> None:
+        with contextlib.suppress(asyncio.QueueEmpty):
+            while True:
+                self._queue.get_nowait()
+                self.unpublished += 1
+
+    def pending(self) -> int:
+        return self._queue.qsize()

@@ -1,0 +1,115 @@
+"""MAVLink 2 over UDP: the mock's end of a link, as system 1 component 1.
+
+`udpout://HOST:PORT` sends to a listener (a companion on `udpin://0.0.0.0:PORT`) and takes its
+replies on the same socket; `udpin://HOST:PORT` listens and answers whoever spoke last.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+# MAVLINK20 must be set before pymavlink is imported.
+from pymavlink.dialects.v20 import common as mavlink
+
+__all__ = ["COMPONENT_ID", "SYSTEM_ID", "Link", "LinkAddress", "mavlink"]
+
+log = logging.getLogger(__name__)
+
+SYSTEM_ID = 1
+COMPONENT_ID = 1
+
+
+@dataclass(frozen=True)
+class LinkAddress:
+    listen: bool
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, url: str) -> LinkAddress:
+        """`udpout://127.0.0.1:14540`, `udpout:127.0.0.1:14540`, `udpin://0.0.0.0:14550`."""
+        scheme, sep, rest = url.partition(":")
+        rest = rest.removeprefix("//")
+        host, _, port = rest.rpartition(":")
+        if not sep or scheme not in ("udpout", "udpin") or not host or not port.isdigit():
+            raise ValueError(f"--connect {url!r}: expected udpout://HOST:PORT or udpin://HOST:PORT")
+        return cls(scheme == "udpin", host, int(port))
+
+
+MessageHandler = Callable[["Link", Any], None]
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, link: Link) -> None:
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self.link.received(data, (str(addr[0]), int(addr[1])))
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port-unreachable while nobody listens yet: normal before the companion starts.
+        log.debug("link error: %s", exc)
+
+
+class Link:
+    """One UDP MAVLink endpoint; `handler(link, msg)` gets every good message received."""
+
+    def __init__(self, address: LinkAddress, handler: MessageHandler) -> None:
+        self.address = address
+        self.handler = handler
+        self.peer: tuple[str, int] | None = None if address.listen else (address.host, address.port)
+        self.transport: asyncio.DatagramTransport | None = None
+        self.mav = mavlink.MAVLink(self, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
+        # Bad bytes become MAVLink_bad_data instead of an exception.
+        self.mav.robust_parsing = True
+        self.down = False
+        self.sent = 0
+        self.received_count = 0
+        self.bad_count = 0
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        local = (self.address.host, self.address.port) if self.address.listen else ("0.0.0.0", 0)
+        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), local_addr=local)
+        self.transport = transport
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+
+    # pymavlink calls write() with each packed message.
+    def write(self, buf: bytes) -> None:
+        if self.down or self.transport is None or self.peer is None:
+            return
+        self.transport.sendto(buf, self.peer)
+        self.sent += 1
+
+    def send(self, msg: Any) -> None:
+        self.mav.send(msg)
+
+    def received(self, data: bytes, addr: tuple[str, int]) -> None:
+        if self.down:
+            return
+        if self.address.listen:
+            self.peer = addr
+        try:
+            messages = self.mav.parse_buffer(data) or []
+        except Exception as exc:  # a peer's garbage must never stop the vehicle
+            self.bad_count += 1
+            log.warning("unparsable datagram from %s:%d (%s)", addr[0], addr[1], exc)
+            return
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_count += 1
+                continue
+            self.received_count += 1
+            try:
+                self.handler(self, msg)
+            except Exception:
+                log.exception("error handling %s; ignored", msg.get_type())
