@@ -1,0 +1,376 @@
+"""Deep dueling double Q-learning (D3QL), the paper's Algorithm 1, read top to bottom.
+
+1. the hyperparameters (`D3QLConfig`, one line of doc each; all of them go into the artifact);
+2. the dueling network: a shared trunk, a value stream and an advantage stream,
+   `Q = V + A − mean(A)`;
+3. the uniform replay buffer;
+4. the double-Q target: the online network picks the next speed level, the target network values it;
+5. the training loop on a `BatchSimulator` (several environments stepped at once with numpy).
+
+Choices beyond the paper, stated here so a reader can check them:
+
+- **The away period is one transition.** Depleted `(g, 0)` and charging `CH(g)` take no decision.
+  The last decision of a battery, the slot spent leaving and the whole swap are stored as one
+  semi-Markov transition from `(g, e)` to the next decision state `(g', E)`, with `τ` the number
+  of slots it took (`2 + charging slots`). Its target discounts by `γ^τ` (discounted objective) or
+  charges `ρ·τ` (average objective). The network therefore only ever sees decision states; its
+  Q-values there equal those of the per-slot MDP that the exact solver uses, so the two compare
+  directly.
+- **Average-reward mode** (`objective="average"`): the user judges a policy by its gain, the
+  long-run reward per slot, so learn that directly with differential targets
+  `r − ρ·τ + Q̂(s', argmax Q(s'))`; the gain estimate `ρ` moves with the batch's mean TD error
+  (differential Q-learning, Wan, Naik & Sutton 2021) and starts at the reward rate of the
+  warm-up experience.
+- Rewards are divided by `Ω` inside the learner (a policy-invariant rescale that keeps the
+  network's outputs near 1); the gain `ρ` reported is in reward units.
+- The step size decays geometrically from `learning_rate` to `learning_rate_final` (the paper asks
+  for a decreasing `η_t`); epsilon decays linearly from 1 to 0.01 over `exploration_fraction` of
+  the run.
+- Steps are environment slots: every environment of the batch advances one slot per iteration,
+  charging slots included, and each counts as one step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from policies.model import FloatArray, IntArray
+from policies.scenario import Scenario
+from policies.simulator import BatchSimulator
+
+Objective = Literal["discounted", "average"]
+
+
+# --------------------------------------------------------------------------------------------
+# 1. Hyperparameters
+
+
+@dataclass(frozen=True)
+class D3QLConfig:
+    """Everything that shapes a D3QL run; written whole into the artifact's manifest."""
+
+    objective: Objective = "discounted"
+    """'discounted' (the paper: γ from the scenario) or 'average' (differential, long-run gain)."""
+    gamma: float | None = None
+    """Discount factor of the discounted objective; None takes the scenario's `learning.gamma`."""
+    n_envs: int = 8
+    """Environments stepped together; each slot of each one is one environment step."""
+    hidden: int = 128
+    """Width of each of the two hidden layers of the shared trunk."""
+    buffer_size: int = 10_000
+    """Capacity of the uniform replay buffer, in transitions."""
+    batch_size: int = 128
+    """Transitions per gradient step, drawn uniformly from the buffer."""
+    learning_rate: float = 3e-3
+    """Adam step size at the start of learning."""
+    learning_rate_final: float = 1e-4
+    """Adam step size at the end of the run (geometric decay in between)."""
+    target_update_interval: int = 100
+    """I: environment steps between copies of the online network into the target network."""
+    epsilon_start: float = 1.0
+    """Probability of a random speed level at the start."""
+    epsilon_end: float = 0.01
+    """Probability of a random speed level after exploration has decayed."""
+    exploration_fraction: float = 0.5
+    """Fraction of the run over which epsilon decays linearly from start to end."""
+    learning_starts: int = 1_000
+    """Environment steps of random flight before the first gradient step."""
+    updates_per_iteration: int = 1
+    """Gradient steps per iteration (one iteration advances all `n_envs` environments one slot)."""
+    average_gamma: float = 0.99
+    """Average objective only: the discount standing in for the long-run average (see module doc)."""
+    grad_clip: float = 10.0
+    """Maximum gradient norm per step."""
+    torch_threads: int = 1
+    """CPU threads for torch; one is fastest for a network this small."""
+
+    def with_overrides(self, **changes: Any) -> D3QLConfig:
+        fields = asdict(self)
+        unknown = set(changes) - set(fields)
+        if unknown:
+            raise ValueError(f"unknown D3QL hyperparameter(s): {', '.join(sorted(unknown))}")
+        fields.update(changes)
+        return D3QLConfig(**fields)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# --------------------------------------------------------------------------------------------
+# 2. The dueling network
+
+
+def dueling_q(value: torch.Tensor, advantage: torch.Tensor) -> torch.Tensor:
+    """Q(s, a) = V(s) + A(s, a) − mean_a' A(s, a'): the paper's eq. (11), identifiable V and A."""
+    return value + advantage - advantage.mean(dim=1, keepdim=True)
+
+
+class DuelingQNetwork(nn.Module):
+    """(c, l, e) normalised → Q-value of each speed level, through a value and an advantage stream."""
+
+    def __init__(self, n_actions: int, hidden: int) -> None:
+        super().__init__()
+        self.trunk = nn.Sequential(nn.Linear(3, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.value = nn.Linear(hidden, 1)
+        self.advantage = nn.Linear(hidden, n_actions)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.trunk(x)
+        return dueling_q(self.value(h), self.advantage(h))
+
+
+def normalised_inputs(
+    scenario: Scenario, cell: NDArray[Any], location: NDArray[Any], energy: NDArray[Any]
+) -> NDArray[np.float32]:
+    """The network's input: cell, location and energy each scaled to [−1, 1], shape (n, 3)."""
+    c = np.asarray(cell, dtype=np.float32) / max(scenario.N - 1, 1)
+    l = np.asarray(location, dtype=np.float32) / max(scenario.L - 1, 1)  # noqa: E741 (the paper's l)
+    e = np.asarray(energy, dtype=np.float32) / scenario.E
+    scaled: NDArray[np.float32] = (np.stack([c, l, e], axis=1) * 2 - 1).astype(np.float32)
+    return scaled
+
+
+def decision_state_inputs(scenario: Scenario) -> NDArray[np.float32]:
+    """Inputs of every decision state (g, e), 1 ≤ e ≤ E, in the order g-major, shape (G·E, 3)."""
+    g_grid, e_grid = np.meshgrid(np.arange(scenario.G), np.arange(1, scenario.E + 1), indexing="ij")
+    g, e = g_grid.ravel(), e_grid.ravel()
+    return normalised_inputs(scenario, g // scenario.L, g % scenario.L, e)
+
+
+def greedy_actions(network: nn.Module, scenario: Scenario) -> IntArray:
+    """The greedy speed level of every state as the project's table `actions[g, e]` (e = 0 → 0)."""
+    with torch.no_grad():
+        q = network(torch.from_numpy(decision_state_inputs(scenario)))
+    actions = np.zeros((scenario.G, scenario.E + 1), dtype=np.int64)
+    actions[:, 1:] = q.argmax(dim=1).numpy().reshape(scenario.G, scenario.E)
+    return actions
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Uniform replay
+
+
+class ReplayBuffer:
+    """A ring of semi-Markov transitions (s, a, r, τ, s'), sampled uniformly."""
+
+    def __init__(self, capacity: int, rng: np.random.Generator) -> None:
+        self.capacity = capacity
+        self.rng = rng
+        self.inputs = np.zeros((capacity, 3), dtype=np.float32)
+        self.actions = np.zeros(capacity, dtype=np.int64)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.slots = np.zeros(capacity, dtype=np.float32)
+        self.next_inputs = np.zeros((capacity, 3), dtype=np.float32)
+        self.size = 0
+        self._next = 0
+
+    def add(self, inputs: NDArray[np.float32], actions: IntArray, rewards: FloatArray,
+            slots: IntArray, next_inputs: NDArray[np.float32]) -> None:
+        k = len(actions)
+        idx = (self._next + np.arange(k)) % self.capacity
+        self.inputs[idx] = inputs
+        self.actions[idx] = actions
+        self.rewards[idx] = rewards
+        self.slots[idx] = slots
+        self.next_inputs[idx] = next_inputs
+        self._next = int((self._next + k) % self.capacity)
+        self.size = min(self.size + k, self.capacity)
+
+    def sample(self, batch_size: int) -> tuple[torch.Tensor, ...]:
+        idx = self.rng.integers(0, self.size, size=batch_size)
+        return (
+            torch.from_numpy(self.inputs[idx]),
+            torch.from_numpy(self.actions[idx]),
+            torch.from_numpy(self.rewards[idx]),
+            torch.from_numpy(self.slots[idx]),
+            torch.from_numpy(self.next_inputs[idx]),
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# 4. The double-Q target
+
+
+def double_q_target(reward: torch.Tensor, slots: torch.Tensor, next_q_online: torch.Tensor,
+                    next_q_target: torch.Tensor, *, gamma: float, center: float = 0.0) -> torch.Tensor:
+    """Y = r − ρ̄·(1 + γ + … + γ^(τ−1)) + γ^τ · Q̂(s', argmax_a' Q(s', a')).
+
+    The online network picks the next speed level, the target network values it (double Q).
+    `center` ρ̄ is subtracted from the reward of every slot of the transition (reward centering):
+    with γ < 1 that shifts every value by ρ̄/(1 − γ) and leaves the optimal policy unchanged.
+    """
+    best = next_q_online.argmax(dim=1, keepdim=True)
+    next_value = next_q_target.gather(1, best).squeeze(1)
+    discount = torch.pow(torch.as_tensor(gamma, dtype=reward.dtype), slots)
+    return reward - center * (1 - discount) / (1 - gamma) + discount * next_value
+
+
+# --------------------------------------------------------------------------------------------
+# 5. Training
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What the loop reports every so often."""
+
+    steps: int
+    """Environment steps so far."""
+    steps_per_second: float
+    epsilon: float
+    reward_rate: float
+    """Reward per slot of all experience so far (exploration included)."""
+    actions: IntArray
+    """The greedy policy now, as `actions[g, e]`."""
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    actions: IntArray
+    """The final greedy policy, `actions[g, e]`."""
+    weights: dict[str, NDArray[np.float32]]
+    """The online network's state, one numpy array per parameter (for `policy.npz`)."""
+    config: D3QLConfig
+    steps: int
+    seconds: float
+    reward_rate: float
+    checkpoints: list[Progress] = field(default_factory=list)
+
+
+def seed_everything(seed: int, threads: int) -> None:
+    """Make a CPU run reproducible from its seed."""
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    torch.set_num_threads(threads)
+
+
+def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None = None, *,
+          report_every: int = 0, on_progress: Callable[[Progress], None] | None = None) -> TrainResult:
+    """Train D3QL for `steps` environment steps; report the greedy policy every `report_every` steps."""
+    cfg = config or D3QLConfig()
+    seed_everything(seed, cfg.torch_threads)
+    rng = np.random.default_rng(seed)
+    sim = BatchSimulator(scenario, n=cfg.n_envs, seed=seed)
+    A, n = scenario.A, cfg.n_envs
+    average = cfg.objective == "average"
+    gamma = cfg.average_gamma if average else (cfg.gamma if cfg.gamma is not None else scenario.gamma)
+    reward_scale = 1.0 / scenario.reward.omega
+
+    online = DuelingQNetwork(A, cfg.hidden)
+    target = DuelingQNetwork(A, cfg.hidden)
+    target.load_state_dict(online.state_dict())
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate, fused=True)
+    buffer = ReplayBuffer(cfg.buffer_size, rng)
+
+    iterations = max(1, math.ceil(steps / n))
+    decay_iterations = max(1, int(cfg.exploration_fraction * iterations))
+    start_iteration = cfg.learning_starts // n
+    lr_ratio = cfg.learning_rate_final / cfg.learning_rate
+    target_every = max(1, cfg.target_update_interval // n)
+    # Average objective: reward per slot of all experience so far (scaled), the centre ρ̄.
+    experience_reward, experience_slots = 0.0, 0
+
+    # The decision each environment took last, waiting for the next decision state to close it.
+    pending = np.zeros(n, dtype=bool)
+    pending_inputs = np.zeros((n, 3), dtype=np.float32)
+    pending_action = np.zeros(n, dtype=np.int64)
+    pending_reward = np.zeros(n)
+    pending_slots = np.zeros(n, dtype=np.int64)
+
+    checkpoints: list[Progress] = []
+    started = time.perf_counter()
+    for it in range(iterations):
+        epsilon = cfg.epsilon_start + (cfg.epsilon_end - cfg.epsilon_start) * min(1.0, it / decay_iterations)
+        deciding = sim.deciding()
+        actions = np.zeros(n, dtype=np.int64)
+        if deciding.any():
+            L = scenario.L
+            inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
+            close = pending[deciding]
+            if close.any():
+                closed_reward = pending_reward[deciding][close] * reward_scale
+                closed_slots = pending_slots[deciding][close]
+                buffer.add(pending_inputs[deciding][close], pending_action[deciding][close],
+                           closed_reward, closed_slots, inputs[close])
+                experience_reward += float(closed_reward.sum())
+                experience_slots += int(closed_slots.sum())
+            with torch.no_grad():
+                greedy = online(torch.from_numpy(inputs)).argmax(dim=1).numpy()
+            explore = rng.random(len(greedy)) < epsilon
+            chosen = np.where(explore, rng.integers(0, A, size=len(greedy)), greedy)
+            actions[deciding] = chosen
+            pending[deciding] = True
+            pending_inputs[deciding] = inputs
+            pending_action[deciding] = chosen
+            pending_slots[deciding] = 0
+        result = sim.step(actions)
+        pending_reward[deciding] = result.reward[deciding]
+        pending_slots += 1
+
+        if it >= start_iteration and buffer.size >= cfg.batch_size:
+            center = experience_reward / experience_slots if average and experience_slots else 0.0
+            fraction = (it - start_iteration) / max(1, iterations - start_iteration)
+            for group in optimizer.param_groups:
+                group["lr"] = cfg.learning_rate * lr_ratio**fraction
+            for _ in range(cfg.updates_per_iteration):
+                _gradient_step(online, target, optimizer, buffer, cfg, gamma, center)
+            if (it - start_iteration) % target_every == 0:
+                target.load_state_dict(online.state_dict())
+
+        done = (it + 1) * n
+        if on_progress is not None and report_every > 0 and (
+            done // report_every > (done - n) // report_every or it == iterations - 1
+        ):
+            progress = Progress(
+                steps=done,
+                steps_per_second=done / max(time.perf_counter() - started, 1e-9),
+                epsilon=epsilon,
+                reward_rate=experience_reward / max(experience_slots, 1) / reward_scale,
+                actions=greedy_actions(online, scenario),
+            )
+            checkpoints.append(progress)
+            on_progress(progress)
+
+    seconds = time.perf_counter() - started
+    weights = {name: t.detach().numpy().copy() for name, t in online.state_dict().items()}
+    return TrainResult(
+        actions=greedy_actions(online, scenario),
+        weights=weights,
+        config=cfg,
+        steps=iterations * n,
+        seconds=seconds,
+        reward_rate=experience_reward / max(experience_slots, 1) / reward_scale,
+        checkpoints=checkpoints,
+    )
+
+
+def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: torch.optim.Optimizer,
+                   buffer: ReplayBuffer, cfg: D3QLConfig, gamma: float, center: float) -> float:
+    """One step on the squared TD error of a uniform mini-batch; returns the batch's mean TD error."""
+    s, a, r, tau, s_next = buffer.sample(cfg.batch_size)
+    with torch.no_grad():
+        y = double_q_target(r, tau, online(s_next), target(s_next), gamma=gamma, center=center)
+    q = online(s).gather(1, a.unsqueeze(1)).squeeze(1)
+    td = y - q
+    loss = (td**2).mean()
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
+    optimizer.step()
+    return float(td.detach().mean())
+
+
+def network_from_weights(weights: dict[str, NDArray[Any]], n_actions: int) -> DuelingQNetwork:
+    """Rebuild the online network from the arrays stored in `policy.npz`."""
+    hidden = int(weights["value.weight"].shape[1])
+    network = DuelingQNetwork(n_actions, hidden)
+    network.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in weights.items()})
+    return network.eval()
