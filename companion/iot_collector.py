@@ -137,24 +137,34 @@ class IotCollector:
             settle(client)
 
     async def _collect(self, client: aiomqtt.Client) -> None:
-        paho = client._client
         async with client:
-            await client.subscribe(self.topic, qos=1)
-            self._connections += 1
-            self._subscribed.set()
-            self.backoff.reset()
-            LOG.info("IoT collector: subscribed to %s at %s", self.topic, self.broker.url)
-            messages = client.messages
-            async for first in messages:
-                batch = [first]
-                # Whatever has queued up meanwhile goes into the same transaction: one fsync per burst.
-                while len(messages) > 0 and len(batch) < self.batch_limit:
-                    batch.append(await anext(messages))
-                await self._keep(batch)
-                for message in batch:
-                    if message.qos > 0:
-                        # If the link is gone the ack fails; the broker resends and the store ignores it.
-                        paho.ack(message.mid, message.qos)
+            # Consume before the SUBACK: a broker holding queued packets for our session may send
+            # them first and wait for their acks before it answers the SUBSCRIBE (amqtt does).
+            consuming = asyncio.create_task(self._consume(client))
+            try:
+                await client.subscribe(self.topic, qos=1)
+                self._connections += 1
+                self._subscribed.set()
+                self.backoff.reset()
+                LOG.info("IoT collector: subscribed to %s at %s", self.topic, self.broker.url)
+                await consuming
+            finally:
+                consuming.cancel()
+                await asyncio.gather(consuming, return_exceptions=True)
+
+    async def _consume(self, client: aiomqtt.Client) -> None:
+        paho = client._client
+        messages = client.messages
+        async for first in messages:
+            batch = [first]
+            # Whatever has queued up meanwhile goes into the same transaction: one fsync per burst.
+            while len(messages) > 0 and len(batch) < self.batch_limit:
+                batch.append(await anext(messages))
+            await self._keep(batch)
+            for message in batch:
+                if message.qos > 0:
+                    # If the link is gone the ack fails; the broker resends and the store ignores it.
+                    paho.ack(message.mid, message.qos)
 
     async def _keep(self, batch: list[aiomqtt.Message]) -> None:
         now = time.time()
