@@ -76,6 +76,8 @@ class MavsdkVehicle:
         self._pos: tuple[float, float, float, float, float, float] = (math.nan,) * 6
         self._time_s = math.nan
         self._battery: tuple[float | None, float] = (None, 0.01)
+        self._battery_read_s = math.nan  # autopilot time of the last battery reading
+        self._drain_per_s = 0.0  # fraction per autopilot second, from the reported current
         self._mode = FlightMode.UNKNOWN
         self._armed = False
         self._in_air = False
@@ -104,6 +106,11 @@ class MavsdkVehicle:
         except Exception as exc:  # any failure means: read the integer percent instead
             log.info("BAT1_CAPACITY unavailable (%s); battery read from battery_remaining (1 %% steps)", exc)
             self._capacity_mah = None
+        try:
+            # PX4 streams BATTERY_STATUS at 1 Hz, a whole slot: ask for more (the mock caps it on the wall).
+            await asyncio.wait_for(self._telemetry.set_rate_battery(10.0), 3.0)
+        except Exception as exc:  # the default rate still works, with the extrapolation below
+            log.info("could not raise the battery rate: %s", exc)
 
     def _watch(self, coro: Awaitable[None]) -> None:
         self._tasks.append(asyncio.ensure_future(coro))
@@ -129,6 +136,11 @@ class MavsdkVehicle:
     def _on_battery(self, battery: Any) -> None:
         consumed_ah = float(battery.capacity_consumed_ah)
         percent = float(battery.remaining_percent)
+        current_a = float(battery.current_battery_a)
+        self._battery_read_s = self._time_s
+        self._drain_per_s = 0.0
+        if self._capacity_mah and math.isfinite(current_a) and current_a > 0:
+            self._drain_per_s = current_a / (self._capacity_mah / 1000.0 * 3600.0)
         if self._capacity_mah and self._capacity_mah > 0 and math.isfinite(consumed_ah) and consumed_ah >= 0:
             self._battery = (1.0 - consumed_ah * 1000.0 / self._capacity_mah, 1.0 / self._capacity_mah)
         elif math.isfinite(percent) and percent >= 0:
@@ -152,6 +164,12 @@ class MavsdkVehicle:
     def _publish(self) -> None:
         n, e, d, vn, ve, vd = self._pos
         fraction, resolution = self._battery
+        age = self._time_s - self._battery_read_s
+        if fraction is not None and math.isfinite(age) and age > 0:
+            # Count the charge drawn since the reading (at the current it reported), and say the
+            # count is good to half of itself.
+            drawn = self._drain_per_s * age
+            fraction, resolution = fraction - drawn, resolution + 0.5 * drawn
         snapshot = Telemetry(
             autopilot_time_s=self._time_s,
             north_m=n, east_m=e, down_m=d,

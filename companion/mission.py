@@ -15,7 +15,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -246,7 +246,7 @@ class Mission:
                 self.result.end_slot = k
                 return "done"
             await self.clock.sleep_until(k * slot_s)
-            reading = self.mapper.read(self.vehicle.latest(), time.monotonic())
+            reading = self.mapper.read(self._at(self.vehicle.latest(), k * slot_s), time.monotonic())
             faults = tuple(sorted(f.name.lower() for f in reading.faults))
             if reading.state is None:
                 stateless += 1
@@ -351,7 +351,10 @@ class Mission:
                 await self.vehicle.land()
                 offboard = False
             elif instruction.do is Do.TAKE_OFF:
-                self.authority.expect(BEFORE_OFFBOARD | {FlightMode.LAND})
+                self.authority.expect(BEFORE_OFFBOARD | {FlightMode.LAND}, settle_to=BEFORE_OFFBOARD)
+                if t.flight_mode is FlightMode.LAND:
+                    # PX4 does not arm in LAND; HOLD first, as a pilot would.
+                    await self.vehicle.hold()
                 if not t.armed:
                     await self.vehicle.arm()
                 await self.vehicle.takeoff(s.flight.altitude_m)
@@ -369,6 +372,20 @@ class Mission:
         return resume
 
     # -- helpers -------------------------------------------------------------------------------------
+    @staticmethod
+    def _at(t: Telemetry | None, autopilot_s: float) -> Telemetry | None:
+        """The snapshot carried forward to `autopilot_s` at its velocity: position arrives at 20 Hz of
+        the autopilot's time at best (less under a speedup), so it is a fraction of a slot old."""
+        if t is None or not math.isfinite(t.autopilot_time_s):
+            return t
+        age = autopilot_s - t.autopilot_time_s
+        if not 0 < age < 1.0:
+            return t
+        return replace(t, autopilot_time_s=autopilot_s,
+                       north_m=t.north_m + t.velocity_north_mps * age,
+                       east_m=t.east_m + t.velocity_east_mps * age,
+                       down_m=t.down_m + t.velocity_down_mps * age)
+
     def _location_centre(self, g: int) -> tuple[float, float]:
         return self.guidance.route.point_at((g + 0.5) * self.scenario.route.location_step_m)
 

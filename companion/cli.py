@@ -1,0 +1,127 @@
+"""`companion`: fly the learned speed policy beside an autopilot (`fly`), or show it all at once (`demo`)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from companion.broker_link import BrokerUrlError
+from companion.flight_summary import FlightSummary, summarize, table
+from companion.mavsdk_vehicle import MavsdkVehicle
+from companion.mission import FlightConfig, Mission
+from companion.speed_policy import PolicyLoadError, SpeedPolicy
+from companion.vehicle import VehicleError
+from policies.scenario import ScenarioError, load
+
+if TYPE_CHECKING:
+    from companion.iot_side import IotSide
+
+log = logging.getLogger("companion")
+
+# Exit codes a supervisor can act on.
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_VEHICLE = 3
+EXIT_TAKEOVER = 4
+
+
+def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("fly", help="connect to an autopilot and fly the policy along the route")
+    p.add_argument("--connect", default="udpin://0.0.0.0:14540", metavar="URL",
+                   help="MAVLink link, as MAVSDK spells it (default udpin://0.0.0.0:14540)")
+    p.add_argument("--scenario", required=True, help="scenario name (paper, tiny) or TOML file")
+    p.add_argument("--policy", required=True, type=Path, metavar="ARTIFACT",
+                   help="policy artifact directory, or a table from `policies export --format table`")
+    p.add_argument("--mqtt", metavar="URL", help="broker for the IoT packets and the reports (mqtt://HOST:PORT)")
+    p.add_argument("--uav-id", default="uav1", help="name under fastorslow/uav/ (default uav1)")
+    p.add_argument("--take-over", action="store_true", help="take over a vehicle already flying")
+    p.add_argument("--charges", type=int, metavar="N", help="end on the route after N charges")
+    p.add_argument("--slots", type=int, metavar="N", help="end after N slots")
+    p.add_argument("--time-scale", type=float, metavar="K",
+                   help="the autopilot's clock runs K× the wall clock (default: measured)")
+    p.add_argument("--store", type=Path, default=Path("companion-packets.sqlite"), metavar="FILE",
+                   help="durable packet store (SQLite; default ./companion-packets.sqlite)")
+    p.add_argument("--slot-log", type=Path, metavar="FILE", help="each slot as seen and flown (JSON lines)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object, last line")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    p.set_defaults(run=_fly)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="companion", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_fly(sub)
+    from companion.demo import add_demo
+
+    add_demo(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
+                        format="companion: %(relativeCreated)d %(name)s: %(message)s")
+    code: int = args.run(args)
+    return code
+
+
+def _fly(args: argparse.Namespace) -> int:
+    try:
+        scenario = load(args.scenario)
+        policy = SpeedPolicy.load(args.policy, scenario)
+        if args.mqtt is not None:
+            from companion.broker_link import BrokerAddress
+
+            BrokerAddress.parse(args.mqtt)
+    except (ScenarioError, PolicyLoadError, BrokerUrlError) as exc:
+        print(f"companion: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
+                          max_slots=args.slots, time_scale=args.time_scale, slot_log=args.slot_log)
+    summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store))
+    print(table(summary))
+    if args.json:
+        print(json.dumps(summary.to_dict()), flush=True)
+    if summary.outcome == "pilot_takeover":
+        return EXIT_TAKEOVER
+    if summary.outcome.startswith("vehicle_error") or summary.outcome == "telemetry_lost":
+        return EXIT_VEHICLE
+    return EXIT_OK
+
+
+async def fly(
+    config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path
+) -> FlightSummary:
+    """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
+    from companion.iot_side import IotSide as Side
+
+    async with Side(mqtt, uav_id=uav_id, store=store) as iot:
+        mission = await fly_mission(config, connect, iot)
+        if iot.collector is not None:
+            # The last slot's packets are still on their way.
+            await asyncio.sleep(mission.clock.wall_seconds(config.scenario.uav.slot_s) + 0.3)
+        return summarize(config.scenario, config.policy, mission.result, iot.collector)
+
+
+async def fly_mission(config: FlightConfig, connect: str, iot: IotSide) -> Mission:
+    """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome."""
+    from companion.safety import on_stop_signals
+
+    vehicle = MavsdkVehicle()
+    mission = Mission(config, vehicle, iot.reporter, iot.collector)
+    on_stop_signals(mission.stop)
+    try:
+        await vehicle.connect(connect)
+    except VehicleError as exc:
+        log.error("%s", exc)
+        mission.result.outcome = f"vehicle_error: {exc}"
+    else:
+        await mission.run()
+    finally:
+        await vehicle.close()
+    return mission
