@@ -1,0 +1,110 @@
+"""MAVSDK 4 (a real, independently written client) flies the mock as it would fly a PX4."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import AsyncIterator, Callable
+from typing import TypeVar
+
+import pytest
+from conftest import MavsdkSide
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityNedYaw
+from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+
+from policies.air import battery_fraction_per_unit
+from policies.scenario import load
+
+SPEEDUP = 5.0
+T = TypeVar("T")
+PAPER = load("paper")
+
+
+async def first(stream: AsyncIterator[T], condition: Callable[[T], bool]) -> T:
+    async for value in stream:
+        if condition(value):
+            return value
+    raise AssertionError("stream ended")
+
+
+async def wait_for(stream: AsyncIterator[T], condition: Callable[[T], bool], within_s: float) -> T:
+    return await asyncio.wait_for(first(stream, condition), within_s)
+
+
+async def world_samples(tel: TelemetryAsync, count: int) -> list[tuple[float, float, float]]:
+    """(world time s from SYSTEM_TIME, north m, battery consumed Ah) at `count` SYSTEM_TIME updates."""
+    samples = []
+    last = None
+    async for epoch_us in tel.subscribe_unix_epoch_time():
+        if epoch_us == last:
+            continue
+        last = epoch_us
+        pv = await tel.position_velocity_ned()
+        battery = await tel.battery()
+        samples.append((epoch_us / 1e6, pv.position.north_m, battery.capacity_consumed_ah))
+        if len(samples) == count:
+            return samples
+    raise AssertionError("unix epoch stream ended")
+
+
+@pytest.mark.mock(scenario="paper", speedup=SPEEDUP)
+async def test_connect_arm_takeoff_offboard_battery_rtl(mavsdk_mock: MavsdkSide) -> None:
+    system, mock = mavsdk_mock.system, mavsdk_mock.mock
+    tel, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+
+    health = await wait_for(tel.subscribe_health(), lambda h: h.is_armable and h.is_home_position_ok, 10)
+    assert health.is_global_position_ok and health.is_local_position_ok
+    assert await tel.health_all_ok()
+    home = await tel.home()
+    station_n, station_e = PAPER.flight.station_ned
+    assert await action.get_takeoff_altitude() == pytest.approx(PAPER.flight.altitude_m)
+    battery = await tel.battery()
+    assert battery.remaining_percent == pytest.approx(100.0)
+
+    await action.arm()
+    await wait_for(tel.subscribe_armed(), bool, 5)
+    await action.takeoff()
+    await wait_for(tel.subscribe_position(), lambda p: p.relative_altitude_m > PAPER.flight.altitude_m - 0.5,
+                   60 / SPEEDUP + 10)
+    await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 10)
+
+    # Offboard needs a setpoint first, as on PX4.
+    with pytest.raises(OffboardError):
+        await offboard.start()
+    v1 = PAPER.uav.speeds_mps[1]
+    await offboard.set_velocity_ned(VelocityNedYaw(v1, 0.0, 0.0, 0.0))
+    await offboard.start()
+    await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.OFFBOARD, 5)
+    await wait_for(tel.subscribe_velocity_ned(), lambda v: abs(v.north_m_s - v1) < 0.05, 20)
+
+    # Steady at speed level 1: distance per world second is v_1, battery per second m_1 units.
+    # Faster SYSTEM_TIME and BATTERY_STATUS (SET_MESSAGE_INTERVAL, world time) sharpen the samples.
+    await tel.set_rate_unix_epoch_time(10.0)
+    await tel.set_rate_battery(10.0)
+    samples = await world_samples(tel, 31)
+    (t0, n0, c0), (t1, n1, c1) = samples[0], samples[-1]
+    world_s = t1 - t0
+    assert world_s == pytest.approx(3.0, abs=0.3)
+    assert (n1 - n0) / world_s == pytest.approx(v1, rel=0.05)
+    capacity_ah = 5.0
+    drained_units = (c1 - c0) / capacity_ah / battery_fraction_per_unit(PAPER)
+    expected_units = PAPER.uav.energy_cost[1] * world_s / PAPER.uav.slot_s
+    assert drained_units == pytest.approx(expected_units, rel=0.1)
+
+    await offboard.stop()
+    await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 5)
+    await action.return_to_launch()
+    await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH, 5)
+    await wait_for(tel.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 120 / SPEEDUP + 15)
+    await wait_for(tel.subscribe_armed(), lambda armed: not armed, 30 / SPEEDUP + 5)
+    pv = await tel.position_velocity_ned()
+    assert math.hypot(pv.position.north_m - station_n, pv.position.east_m - station_e) < 1.0
+    position = await tel.position()
+    assert position.latitude_deg == pytest.approx(home.latitude_deg, abs=1e-5)
+    assert position.longitude_deg == pytest.approx(home.longitude_deg, abs=1e-5)
+
+    events = [e["event"] for e in mock.events()]
+    assert events.count("armed") == 1 and "landed" in events and "disarmed" in events
+    assert "offboard_lost" not in events  # MAVSDK's 20 Hz stream is enough at this speedup
+    assert mock.running
