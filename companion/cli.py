@@ -65,7 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
-                        format="companion: %(relativeCreated)d %(name)s: %(message)s")
+                        format="companion: %(name)s: %(message)s")
+    # amqtt's state machine (the embedded broker) logs every transition at INFO.
+    logging.getLogger("transitions").setLevel(logging.WARNING)
     code: int = args.run(args)
     return code
 

@@ -22,8 +22,11 @@ CROSS_GAIN = 1.0
 ALTITUDE_GAIN = 1.0
 MAX_VERTICAL_MPS = 3.0
 """Climb and descent limit (PX4's MPC_Z_VEL_MAX_UP default)."""
-ARRIVE_SLOWDOWN_M = 5.0
-"""Flying to a point, the speed falls linearly within this distance of it."""
+BRAKING_MPS2 = 2.5
+"""Flying to a point, plan to stop at this deceleration: half PX4's default MPC_ACC_HOR (5 m/s²), so
+that a vehicle lagging its setpoint still stops on the point instead of overshooting it."""
+ARRIVE_GAIN = 1.0
+"""1/s: within the last metres, the speed toward the point is this times the distance left."""
 
 
 @dataclass(frozen=True)
@@ -107,7 +110,7 @@ class Guidance:
         dn, de = target_north_m - north_m, target_east_m - east_m
         distance = math.hypot(dn, de)
         cruise = self.limits.max_speed_mps if speed_mps is None else speed_mps
-        speed = min(cruise, cruise * distance / ARRIVE_SLOWDOWN_M)
+        speed = min(cruise, math.sqrt(2.0 * BRAKING_MPS2 * distance), ARRIVE_GAIN * distance)
         if distance > 1e-6:
             north, east = dn / distance * speed, de / distance * speed
         else:

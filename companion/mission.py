@@ -21,7 +21,7 @@ from typing import Any, Protocol
 
 from companion.autopilot_clock import AutopilotClock
 from companion.guidance import Guidance, Setpoint, SlotPlan
-from companion.return_to_charge import Do, Observation, ReturnToCharge, RoutePoint
+from companion.return_to_charge import TAKEOFF_HANDOVER_M, Do, Observation, ReturnToCharge, RoutePoint
 from companion.safety import Authority
 from companion.setpoint_stream import SetpointStream, StreamFigures
 from companion.speed_policy import SpeedPolicy
@@ -220,9 +220,9 @@ class Mission:
         await self.vehicle.arm()
         await self.vehicle.takeoff(self.scenario.flight.altitude_m)
         self.reporting.event("takeoff", {"altitude_m": self.scenario.flight.altitude_m})
-        altitude = self.scenario.flight.altitude_m
-        await self._wait(lambda t: t.in_air and -t.down_m >= altitude - 1.0,
-                         timeout_s=self.clock.wall_seconds(TAKEOFF_TIMEOUT_S), what="the takeoff altitude")
+        handover = min(TAKEOFF_HANDOVER_M, self.scenario.flight.altitude_m - 1.0)
+        await self._wait(lambda t: t.in_air and -t.down_m >= handover,
+                         timeout_s=self.clock.wall_seconds(TAKEOFF_TIMEOUT_S), what="the takeoff")
 
     async def _start_offboard(self, steer: Callable[[Telemetry], Setpoint]) -> None:
         before = self.authority.expected or frozenset(BEFORE_OFFBOARD)
@@ -408,8 +408,11 @@ class Mission:
     async def _fly_to(self, target: tuple[float, float]) -> None:
         self.stream.steer = lambda tt: self._to_point(target, tt)
 
+        altitude = self.scenario.flight.altitude_m
+
         def arrived(t: Telemetry) -> bool:
             return (math.hypot(t.north_m - target[0], t.east_m - target[1]) <= 1.0
+                    and abs(-t.down_m - altitude) <= 1.0
                     and math.hypot(t.velocity_north_mps, t.velocity_east_mps) <= 1.0)
 
         await self._wait(arrived, timeout_s=self.clock.wall_seconds(120.0), what="the route")

@@ -18,6 +18,9 @@ ARRIVE_RADIUS_M = 1.0
 SETTLED_SPEED_MPS = 1.0
 """... and the speed below which the UAV counts as stopped there."""
 ALTITUDE_TOLERANCE_M = 1.0
+TAKEOFF_HANDOVER_M = 2.0
+"""Taking off, the companion takes the climb over (in OFFBOARD, at the climb limit, already flying to
+the route) once this high: PX4's takeoff climbs at 1.5 m/s, and hovering costs energy."""
 
 
 class Phase(Enum):
@@ -109,12 +112,13 @@ class ReturnToCharge:
                 return Instruction(Do.TAKE_OFF)
             return Instruction(Do.WAIT)
         if self.phase is Phase.TAKING_OFF:
-            if obs.in_air and -obs.down_m >= self.altitude_m - ALTITUDE_TOLERANCE_M:
+            if obs.in_air and -obs.down_m >= min(TAKEOFF_HANDOVER_M, self.altitude_m - ALTITUDE_TOLERANCE_M):
                 self._enter(Phase.TO_ROUTE, g=self.left_at.global_location)
                 return Instruction(Do.FLY_TO, self.left_at.north_m, self.left_at.east_m)
             return Instruction(Do.WAIT)
         if self.phase is Phase.TO_ROUTE:
-            if self._arrived(obs, self.left_at.north_m, self.left_at.east_m):
+            at_altitude = abs(-obs.down_m - self.altitude_m) <= ALTITUDE_TOLERANCE_M
+            if at_altitude and self._arrived(obs, self.left_at.north_m, self.left_at.east_m):
                 self._enter(Phase.RESUMED, g=self.left_at.global_location)
                 return Instruction(Do.RESUME)
             return Instruction(Do.FLY_TO, self.left_at.north_m, self.left_at.east_m)

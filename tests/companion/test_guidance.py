@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from policies.scenario import load
 
 from companion.guidance import MAX_VERTICAL_MPS, Guidance, Limits, Setpoint, SlotPlan, clamp
+from policies.scenario import load
 
 PAPER = load("paper")  # square of 60 m sides, flown north first; speeds 5, 10, 15; altitude 20 m
 
@@ -86,11 +86,15 @@ def test_far_away_guidance_never_exceeds_the_limits() -> None:
         assert math.hypot(sp.north_mps, sp.east_mps) <= 15.0 + 1e-9
 
 
-def test_flying_to_a_point_slows_down_near_it() -> None:
+def test_flying_to_a_point_slows_down_near_it_in_time_to_stop() -> None:
     guidance = Guidance(PAPER)
-    far = guidance.to_point(30.0, 30.0, 0.0, 0.0, -20.0)
+    far = guidance.to_point(30.0, 30.0, -100.0, -100.0, -20.0)
     near = guidance.to_point(30.0, 30.0, 29.0, 30.0, -20.0)
     there = guidance.to_point(30.0, 30.0, 30.0, 30.0, -20.0)
     assert math.hypot(far.north_mps, far.east_mps) == pytest.approx(15.0)
     assert 0 < near.north_mps < 15.0 and near.east_mps == pytest.approx(0.0)
     assert (there.north_mps, there.east_mps) == (0.0, 0.0)
+    # Never faster than a 2.5 m/s² stop allows: no overshoot from a vehicle that lags its setpoint.
+    for distance in (1.0, 5.0, 10.0, 20.0, 40.0):
+        sp = guidance.to_point(30.0 + distance, 30.0, 30.0, 30.0, -20.0)
+        assert sp.north_mps <= math.sqrt(2 * 2.5 * distance) + 1e-9

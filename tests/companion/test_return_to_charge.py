@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from policies.scenario import load
-
 from companion.return_to_charge import Do, Observation, Phase, ReturnToCharge, RoutePoint
+from policies.scenario import load
 
 TINY = load("tiny")  # station at (5, 5), altitude 10 m
 LEFT = RoutePoint(global_location=3, along_m=17.5, north_m=10.0, east_m=7.5)
@@ -31,10 +30,13 @@ def test_a_full_cycle_returns_to_the_point_left() -> None:
     assert rtc.step(obs(5.2, 5.1, down=0.0, in_air=False)).do is Do.WAIT
     assert rtc.step(obs(5.2, 5.1, down=0.0, in_air=False, full=True)).do is Do.TAKE_OFF
     assert rtc.phase is Phase.TAKING_OFF
-    assert rtc.step(obs(5.2, 5.1, down=-5.0, full=True)).do is Do.WAIT
-    step = rtc.step(obs(5.2, 5.1, down=-9.5, full=True))
+    assert rtc.step(obs(5.2, 5.1, down=-1.0, full=True)).do is Do.WAIT
+    # Two metres up the companion takes the climb over, flying back to the point left.
+    step = rtc.step(obs(5.2, 5.1, down=-2.5, full=True))
     assert step.do is Do.FLY_TO and (step.target_north_m, step.target_east_m) == (10.0, 7.5)
     assert rtc.step(obs(8.0, 6.5, full=True)).do is Do.FLY_TO
+    # Over the point but still climbing: not yet back.
+    assert rtc.step(obs(10.0, 7.4, down=-6.0, full=True)).do is Do.FLY_TO
     assert rtc.step(obs(10.0, 7.4, full=True)).do is Do.RESUME
     assert rtc.phase is Phase.RESUMED
 
