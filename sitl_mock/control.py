@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from sitl_mock.faults import FaultError, parse_request
 
@@ -26,11 +26,14 @@ class _ControlProtocol(asyncio.DatagramProtocol):
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        assert isinstance(transport, asyncio.DatagramTransport)
-        self.transport = transport
+        self.transport = cast(asyncio.DatagramTransport, transport)
 
     def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
-        reply = answer(self.autopilot, data)
+        try:
+            reply = answer(self.autopilot, data)
+        except Exception as exc:  # a control request must never stop the vehicle
+            log.exception("control request failed")
+            reply = {"ok": False, "error": f"control: {exc}"}
         if self.transport is not None:
             self.transport.sendto(json.dumps(reply).encode(), addr)
 
