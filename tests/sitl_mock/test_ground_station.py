@@ -23,7 +23,8 @@ HOLD, RTL, LAND, TAKEOFF = 3, 5, 6, 2
 
 def start_mock(factory: Callable[..., MockAutopilot], gcs: GroundStation, **kwargs: object) -> MockAutopilot:
     port = gcs.conn.port.getsockname()[1]
-    mock = factory(connect=f"udpout://127.0.0.1:{port}", speedup=SPEEDUP, **kwargs)
+    options: dict[str, object] = {"speedup": SPEEDUP, **kwargs}
+    mock = factory(connect=f"udpout://127.0.0.1:{port}", **options)
     gcs.wait("HEARTBEAT")  # pymavlink's udpin learns where to answer from the first datagram
     return mock
 
