@@ -11,18 +11,27 @@ Choices beyond the paper, stated here so a reader can check them:
 
 - **The away period is one transition.** Depleted `(g, 0)` and charging `CH(g)` take no decision.
   The last decision of a battery, the slot spent leaving and the whole swap are stored as one
-  semi-Markov transition from `(g, e)` to the next decision state `(g', E)`, with `τ` the number
-  of slots it took (`2 + charging slots`). Its target discounts by `γ^τ` (discounted objective) or
-  charges `ρ·τ` (average objective). The network therefore only ever sees decision states; its
-  Q-values there equal those of the per-slot MDP that the exact solver uses, so the two compare
-  directly.
+  semi-Markov transition from `(g, e)` to the next decision state `(g', E)`, `τ = 2 + charging
+  slots` long; its target discounts the next value by `γ^τ` (SMDP Q-learning, as
+  `policies.qlearning` does). The network only ever sees decision states, and its Q-values there
+  equal those of the per-slot MDP that the exact solver uses, so the two compare directly.
+- **Away periods are pooled** (`pool_away_periods`): the swap takes as long wherever it began, so
+  every away transition is valued with the mean `γ^τ` of all away periods seen so far instead of
+  its own sampled one. The learner still knows nothing of `z`; it only stops paying the variance
+  of one geometric draw per sample, which otherwise drowns the low-energy decisions (whether to
+  fly one more slot before leaving) on `tiny` and `paper` alike.
 - **Average-reward mode** (`objective="average"`): the user judges a policy by its gain, the
-  long-run reward per slot, so learn that directly with differential targets
-  `r − ρ·τ + Q̂(s', argmax Q(s'))`; the gain estimate `ρ` moves with the batch's mean TD error
-  (differential Q-learning, Wan, Naik & Sutton 2021) and starts at the reward rate of the
-  warm-up experience.
+  long-run reward per slot, and the γ = 0.9 optimum flies worse than "always slowest" on `paper`
+  for z ≥ 10. The average mode trains with a discount near 1 (`average_gamma`, 0.99: its exact
+  optimum reaches 99.9% of the optimal gain on `paper` at every z in {5, 10, 20, 30}) and with
+  *reward centering*: the reward rate ρ̄ of all experience so far is subtracted from the reward of
+  every slot. With γ < 1 that shifts every Q-value by ρ̄/(1 − γ) and leaves the optimal policy
+  unchanged, but keeps the network's outputs near zero instead of near ρ/(1 − γ) ≈ 100·Ω, where
+  the gaps between speed levels would drown. (Differential targets `r − ρ·τ + Q̂(s')` with a
+  learned ρ were tried first: with a network, ρ and the level of Q drift together and the runs
+  did not settle; see docs/learning.md.)
 - Rewards are divided by `Ω` inside the learner (a policy-invariant rescale that keeps the
-  network's outputs near 1); the gain `ρ` reported is in reward units.
+  network's outputs near 1).
 - The step size decays geometrically from `learning_rate` to `learning_rate_final` (the paper asks
   for a decreasing `η_t`); epsilon decays linearly from 1 to 0.01 over `exploration_fraction` of
   the run.
@@ -59,9 +68,7 @@ class D3QLConfig:
     """Everything that shapes a D3QL run; written whole into the artifact's manifest."""
 
     objective: Objective = "discounted"
-    """'discounted' (the paper: γ from the scenario) or 'average' (differential, long-run gain)."""
-    gamma: float | None = None
-    """Discount factor of the discounted objective; None takes the scenario's `learning.gamma`."""
+    """'discounted' (the paper: the scenario's `learning.gamma`) or 'average' (long-run gain)."""
     n_envs: int = 8
     """Environments stepped together; each slot of each one is one environment step."""
     hidden: int = 128
@@ -86,6 +93,10 @@ class D3QLConfig:
     """Environment steps of random flight before the first gradient step."""
     updates_per_iteration: int = 1
     """Gradient steps per iteration (one iteration advances all `n_envs` environments one slot)."""
+    center_rewards: bool = True
+    """Subtract the reward rate of the experience so far from every slot's reward (policy-invariant)."""
+    pool_away_periods: bool = True
+    """Value an away period by the mean discount of all those seen (the swap ignores where it began)."""
     average_gamma: float = 0.99
     """Average objective only: the discount standing in for the long-run average (see module doc)."""
     grad_clip: float = 10.0
@@ -160,7 +171,12 @@ def greedy_actions(network: nn.Module, scenario: Scenario) -> IntArray:
 
 
 class ReplayBuffer:
-    """A ring of semi-Markov transitions (s, a, r, τ, s'), sampled uniformly."""
+    """A ring of semi-Markov transitions, sampled uniformly.
+
+    Each holds the input of the decision state, the speed level, the reward of the decision's slot,
+    the discount `γ^τ` and the discounted slot count `1 + γ + … + γ^(τ−1)` of the `τ` slots until
+    the next decision, whether it spans an away period, and the next decision state's input.
+    """
 
     def __init__(self, capacity: int, rng: np.random.Generator) -> None:
         self.capacity = capacity
@@ -168,30 +184,43 @@ class ReplayBuffer:
         self.inputs = np.zeros((capacity, 3), dtype=np.float32)
         self.actions = np.zeros(capacity, dtype=np.int64)
         self.rewards = np.zeros(capacity, dtype=np.float32)
-        self.slots = np.zeros(capacity, dtype=np.float32)
+        self.discounts = np.zeros(capacity, dtype=np.float32)
+        self.spans = np.zeros(capacity, dtype=np.float32)
+        self.away = np.zeros(capacity, dtype=bool)
         self.next_inputs = np.zeros((capacity, 3), dtype=np.float32)
         self.size = 0
         self._next = 0
 
     def add(self, inputs: NDArray[np.float32], actions: IntArray, rewards: FloatArray,
-            slots: IntArray, next_inputs: NDArray[np.float32]) -> None:
+            discounts: FloatArray, spans: FloatArray, away: NDArray[np.bool_],
+            next_inputs: NDArray[np.float32]) -> None:
         k = len(actions)
         idx = (self._next + np.arange(k)) % self.capacity
         self.inputs[idx] = inputs
         self.actions[idx] = actions
         self.rewards[idx] = rewards
-        self.slots[idx] = slots
+        self.discounts[idx] = discounts
+        self.spans[idx] = spans
+        self.away[idx] = away
         self.next_inputs[idx] = next_inputs
         self._next = int((self._next + k) % self.capacity)
         self.size = min(self.size + k, self.capacity)
 
-    def sample(self, batch_size: int) -> tuple[torch.Tensor, ...]:
+    def sample(self, batch_size: int, away_discount: float | None = None,
+               away_span: float | None = None) -> tuple[torch.Tensor, ...]:
+        """A uniform mini-batch; away periods take the pooled discount and span when given."""
         idx = self.rng.integers(0, self.size, size=batch_size)
+        discounts, spans = self.discounts[idx], self.spans[idx]
+        if away_discount is not None and away_span is not None:
+            away = self.away[idx]
+            discounts = np.where(away, np.float32(away_discount), discounts)
+            spans = np.where(away, np.float32(away_span), spans)
         return (
             torch.from_numpy(self.inputs[idx]),
             torch.from_numpy(self.actions[idx]),
             torch.from_numpy(self.rewards[idx]),
-            torch.from_numpy(self.slots[idx]),
+            torch.from_numpy(discounts),
+            torch.from_numpy(spans),
             torch.from_numpy(self.next_inputs[idx]),
         )
 
@@ -200,9 +229,11 @@ class ReplayBuffer:
 # 4. The double-Q target
 
 
-def double_q_target(reward: torch.Tensor, slots: torch.Tensor, next_q_online: torch.Tensor,
-                    next_q_target: torch.Tensor, *, gamma: float, center: float = 0.0) -> torch.Tensor:
-    """Y = r − ρ̄·(1 + γ + … + γ^(τ−1)) + γ^τ · Q̂(s', argmax_a' Q(s', a')).
+def double_q_target(
+    reward: torch.Tensor, discount: torch.Tensor, span: torch.Tensor,
+    next_q_online: torch.Tensor, next_q_target: torch.Tensor, center: float = 0.0,
+) -> torch.Tensor:
+    """Y = r − ρ̄·span + γ^τ · Q̂(s', argmax_a' Q(s', a')), span = 1 + γ + … + γ^(τ−1).
 
     The online network picks the next speed level, the target network values it (double Q).
     `center` ρ̄ is subtracted from the reward of every slot of the transition (reward centering):
@@ -210,8 +241,7 @@ def double_q_target(reward: torch.Tensor, slots: torch.Tensor, next_q_online: to
     """
     best = next_q_online.argmax(dim=1, keepdim=True)
     next_value = next_q_target.gather(1, best).squeeze(1)
-    discount = torch.pow(torch.as_tensor(gamma, dtype=reward.dtype), slots)
-    return reward - center * (1 - discount) / (1 - gamma) + discount * next_value
+    return reward - center * span + discount * next_value
 
 
 # --------------------------------------------------------------------------------------------
@@ -261,7 +291,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     sim = BatchSimulator(scenario, n=cfg.n_envs, seed=seed)
     A, n = scenario.A, cfg.n_envs
     average = cfg.objective == "average"
-    gamma = cfg.average_gamma if average else (cfg.gamma if cfg.gamma is not None else scenario.gamma)
+    gamma = cfg.average_gamma if average else scenario.gamma
     reward_scale = 1.0 / scenario.reward.omega
 
     online = DuelingQNetwork(A, cfg.hidden)
@@ -277,6 +307,8 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     target_every = max(1, cfg.target_update_interval // n)
     # Average objective: reward per slot of all experience so far (scaled), the centre ρ̄.
     experience_reward, experience_slots = 0.0, 0
+    # Every away period seen so far: how many, and the sums of their discounts and spans.
+    away_periods, away_discount_sum, away_span_sum = 0, 0.0, 0.0
 
     # The decision each environment took last, waiting for the next decision state to close it.
     pending = np.zeros(n, dtype=bool)
@@ -298,10 +330,16 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
             if close.any():
                 closed_reward = pending_reward[deciding][close] * reward_scale
                 closed_slots = pending_slots[deciding][close]
+                discount: FloatArray = np.power(gamma, closed_slots, dtype=np.float64)
+                span: FloatArray = (1 - discount) / (1 - gamma)
+                away = closed_slots > 1
                 buffer.add(pending_inputs[deciding][close], pending_action[deciding][close],
-                           closed_reward, closed_slots, inputs[close])
+                           closed_reward, discount, span, away, inputs[close])
                 experience_reward += float(closed_reward.sum())
                 experience_slots += int(closed_slots.sum())
+                away_periods += int(away.sum())
+                away_discount_sum += float(discount[away].sum())
+                away_span_sum += float(span[away].sum())
             with torch.no_grad():
                 greedy = online(torch.from_numpy(inputs)).argmax(dim=1).numpy()
             explore = rng.random(len(greedy)) < epsilon
@@ -316,12 +354,14 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
         pending_slots += 1
 
         if it >= start_iteration and buffer.size >= cfg.batch_size:
-            center = experience_reward / experience_slots if average and experience_slots else 0.0
+            center = experience_reward / experience_slots if cfg.center_rewards and experience_slots else 0.0
             fraction = (it - start_iteration) / max(1, iterations - start_iteration)
             for group in optimizer.param_groups:
                 group["lr"] = cfg.learning_rate * lr_ratio**fraction
             for _ in range(cfg.updates_per_iteration):
-                _gradient_step(online, target, optimizer, buffer, cfg, gamma, center)
+                pooled = (away_discount_sum / away_periods, away_span_sum / away_periods) if (
+                    cfg.pool_away_periods and away_periods) else (None, None)
+                _gradient_step(online, target, optimizer, buffer, cfg, center, *pooled)
             if (it - start_iteration) % target_every == 0:
                 target.load_state_dict(online.state_dict())
 
@@ -353,11 +393,12 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
 
 
 def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: torch.optim.Optimizer,
-                   buffer: ReplayBuffer, cfg: D3QLConfig, gamma: float, center: float) -> float:
+                   buffer: ReplayBuffer, cfg: D3QLConfig, center: float,
+                   away_discount: float | None, away_span: float | None) -> float:
     """One step on the squared TD error of a uniform mini-batch; returns the batch's mean TD error."""
-    s, a, r, tau, s_next = buffer.sample(cfg.batch_size)
+    s, a, r, discount, span, s_next = buffer.sample(cfg.batch_size, away_discount, away_span)
     with torch.no_grad():
-        y = double_q_target(r, tau, online(s_next), target(s_next), gamma=gamma, center=center)
+        y = double_q_target(r, discount, span, online(s_next), target(s_next), center)
     q = online(s).gather(1, a.unsqueeze(1)).squeeze(1)
     td = y - q
     loss = (td**2).mean()
