@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import sqlite3
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -137,3 +140,92 @@ async def test_no_packet_lost_when_the_broker_restarts_mid_stream(
         await collector.stop()
         assert collector.connections >= 3
         assert {(p.packet.topic, p.packet.payload) for p in store.packets()} == set(messages)
+
+
+COLLECTOR_SCRIPT = """
+import asyncio, sys
+from companion.broker_link import Backoff
+from companion.iot_collector import IotCollector
+from companion.packet_store import PacketStore
+
+async def main() -> None:
+    store = PacketStore(sys.argv[2])
+    collector = IotCollector(store, sys.argv[1], client_id="t-crash", backoff=Backoff(0.05, 0.2))
+    collector.start()
+    if await collector.wait_subscribed(10):
+        print("subscribed", flush=True)
+    await asyncio.sleep(3600)
+
+asyncio.run(main())
+"""
+
+
+class CollectorProcess:
+    """The collector in a child process of its own, so that it can be killed without a word."""
+
+    def __init__(self, broker: MosquittoBroker, path: Path) -> None:
+        self.command = [sys.executable, "-c", COLLECTOR_SCRIPT, broker.url, str(path)]
+        self.path = path
+        self.child: subprocess.Popen[str] | None = None
+
+    async def start(self) -> None:
+        self.child = subprocess.Popen(self.command, stdout=subprocess.PIPE, text=True)  # noqa: ASYNC220
+        assert self.child.stdout is not None
+        line = await asyncio.wait_for(asyncio.to_thread(self.child.stdout.readline), 20)
+        assert line.strip() == "subscribed"
+
+    def kill(self) -> None:
+        if self.child is not None:
+            self.child.kill()
+            self.child.wait()
+            self.child = None
+
+    def stored(self) -> int:
+        # Read-only, so the test never competes with the collector for the write lock.
+        with contextlib.closing(sqlite3.connect(f"file:{self.path}?mode=ro", uri=True)) as reader:
+            return int(reader.execute("SELECT COUNT(*) FROM packet").fetchone()[0])
+
+    def contents(self) -> set[tuple[str, bytes]]:
+        with PacketStore(self.path) as reader:
+            return {(p.packet.topic, p.packet.payload) for p in reader.packets()}
+
+
+async def test_no_packet_lost_when_the_collector_process_is_killed_mid_stream(
+    mosquitto: MosquittoBroker, tmp_path: Path
+) -> None:
+    """SIGKILL mid-stream (between a commit and its acks, or before the commit): the broker resends."""
+    collector = CollectorProcess(mosquitto, tmp_path / "packets.sqlite")
+    await collector.start()  # its persistent session exists before the nodes publish, as in the demo
+    try:
+        messages = traffic(400)
+        publishing = asyncio.create_task(publish_all(mosquitto.port, messages, pause=0.003))
+        for kill_at in (80, 200):
+            assert await wait_for(lambda n=kill_at: collector.stored() >= n, 15)  # type: ignore[misc]
+            collector.kill()
+            await collector.start()
+        await publishing
+        assert await wait_for(lambda: collector.stored() == 400, 20), collector.stored()
+    finally:
+        collector.kill()
+    assert collector.contents() == set(messages)
+
+
+async def test_no_packet_lost_when_the_collector_is_killed_while_a_backlog_pours_in(
+    mosquitto: MosquittoBroker, tmp_path: Path
+) -> None:
+    """A backlog queued at the broker arrives faster than it is stored: only the acked part may go."""
+    collector = CollectorProcess(mosquitto, tmp_path / "packets.sqlite")
+    await collector.start()
+    collector.kill()
+    messages = traffic(900)  # under mosquitto's default max_queued_messages (1000)
+    await publish_all(mosquitto.port, messages)
+    try:
+        await collector.start()
+        assert await wait_for(lambda: collector.stored() >= 1, 15)
+        collector.kill()
+        assert collector.stored() < 900  # killed with part of the backlog still to store
+        await collector.start()
+        assert await wait_for(lambda: collector.stored() == 900, 20), collector.stored()
+    finally:
+        collector.kill()
+    assert collector.contents() == set(messages)
