@@ -133,7 +133,10 @@ class Autopilot:
         tick_wall = min(max(TICK_WORLD_S / self.config.speedup, 1.0 / MAX_TICK_HZ), TICK_WORLD_S)
         try:
             while not self._stop.is_set():
-                self.tick()
+                try:
+                    self.tick()
+                except Exception:  # keep the vehicle talking; the traceback says what broke
+                    log.exception("error in the world step; continuing")
                 if self.config.duration_s is not None and self.clock.now() >= self.config.duration_s:
                     break
                 with contextlib.suppress(TimeoutError):

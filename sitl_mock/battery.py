@@ -10,6 +10,8 @@ not) the battery does not drain.
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 from policies.air import battery_fraction_per_unit
 from policies.scenario import Scenario
 
@@ -25,8 +27,7 @@ def units_per_slot(scenario: Scenario, speed_mps: float) -> float:
     speeds, costs = scenario.uav.speeds_mps, scenario.uav.energy_cost
     if speed_mps <= speeds[0]:
         return float(costs[0])
-    for (v0, m0), (v1, m1) in zip(zip(speeds, costs, strict=True), zip(speeds[1:], costs[1:], strict=True),
-                                  strict=True):
+    for (v0, m0), (v1, m1) in pairwise(zip(speeds, costs, strict=True)):
         if speed_mps <= v1:
             return m0 + (m1 - m0) * (speed_mps - v0) / (v1 - v0)
     if len(speeds) == 1:

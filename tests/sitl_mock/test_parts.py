@@ -1,0 +1,163 @@
+"""The mock's parts on hand-made numbers: modes, energy, setpoints, faults, station, nodes, motion."""
+
+from __future__ import annotations
+
+import math
+import random
+from types import SimpleNamespace
+
+import pytest
+
+from policies.air import battery_fraction_per_unit, energy_units
+from policies.scenario import load
+from sitl_mock.battery import Battery, units_per_slot
+from sitl_mock.faults import FaultError, parse_request, parse_schedule_entry
+from sitl_mock.iot import IoTNodes
+from sitl_mock.kinematics import Limits, Motion, step
+from sitl_mock.link import LinkAddress
+from sitl_mock.px4_modes import FlightMode
+from sitl_mock.setpoints import SetpointError, parse_local_ned
+from sitl_mock.station import ChargingStation
+from sitl_mock.telemetry import MAX_WALL_HZ, Streams
+
+PAPER = load("paper")
+
+
+def test_px4_mode_encoding() -> None:
+    assert FlightMode.OFFBOARD.custom_mode == 6 << 16
+    assert FlightMode.HOLD.custom_mode == 4 << 16 | 3 << 24
+    assert FlightMode.RTL.custom_mode == 4 << 16 | 5 << 24
+    for mode in FlightMode:
+        assert FlightMode.from_custom_mode(mode.custom_mode) is mode
+    assert FlightMode.from_main_sub(4, 4) is None  # MISSION: not in the mock
+    assert FlightMode.from_main_sub(1, 0) is None  # MANUAL
+
+
+def test_a_slot_at_each_level_costs_its_units() -> None:
+    u = battery_fraction_per_unit(PAPER)
+    for v, m in zip(PAPER.uav.speeds_mps, PAPER.uav.energy_cost, strict=True):
+        assert units_per_slot(PAPER, v) == m
+        battery = Battery(PAPER)
+        for _ in range(100):
+            battery.step(PAPER.uav.slot_s / 100, v, airborne=True)
+        assert battery.fraction == pytest.approx(1.0 - m * u)
+    # Between levels linear, hovering as the slowest level, beyond the fastest extrapolated.
+    assert units_per_slot(PAPER, 7.5) == pytest.approx(2.5)
+    assert units_per_slot(PAPER, 0.0) == units_per_slot(PAPER, 3.0) == 2
+    assert units_per_slot(PAPER, 20.0) == pytest.approx(5.0)
+    battery = Battery(PAPER)
+    battery.step(10.0, 10.0, airborne=False)
+    assert battery.fraction == 1.0  # nothing on the ground
+
+
+def test_energy_units_follow_the_model() -> None:
+    battery = Battery(PAPER)
+    e = PAPER.E
+    for k in range(1, 20):
+        battery.step(PAPER.uav.slot_s, PAPER.uav.speeds_mps[2], airborne=True)
+        assert energy_units(PAPER, battery.fraction) == e - k * PAPER.uav.energy_cost[2]
+    assert 1.0 - battery.consumed_mah / battery.capacity_mah == pytest.approx(battery.fraction, abs=1e-4)
+
+
+def _setpoint(**fields: float) -> SimpleNamespace:
+    base = {"coordinate_frame": 1, "type_mask": 3527, "x": 0.0, "y": 0.0, "z": 0.0,
+            "vx": 1.0, "vy": 2.0, "vz": -0.5, "yaw": 0.0}
+    base.update(fields)
+    return SimpleNamespace(**base)
+
+
+def test_setpoints_checked_as_px4_would() -> None:
+    sp = parse_local_ned(_setpoint(), vehicle_yaw=0.0)
+    assert sp.velocity == (1.0, 2.0, -0.5) and sp.position is None and sp.yaw is None
+    assert parse_local_ned(_setpoint(type_mask=2503, yaw=1.0), 0.0).yaw == 1.0
+    body = parse_local_ned(_setpoint(coordinate_frame=8, vx=1.0, vy=0.0), vehicle_yaw=math.pi / 2)
+    assert body.velocity == pytest.approx((0.0, 1.0, -0.5))
+    pos = parse_local_ned(_setpoint(type_mask=0b110111111000, x=5.0, y=6.0, z=-7.0), 0.0)
+    assert pos.position == (5.0, 6.0, -7.0) and pos.velocity is None
+    for fields, message in [({"vx": math.nan}, "velocity x = nan is not finite"),
+                            ({"vy": 1e5}, "absurd"),
+                            ({"coordinate_frame": 6}, "coordinate_frame 6 unsupported"),
+                            ({"type_mask": 3527 | 16}, "velocity must use all of vx, vy, vz"),
+                            ({"type_mask": 0xFFF}, "neither position nor velocity"),
+                            ({"type_mask": 2503, "yaw": math.inf}, "yaw inf is not finite")]:
+        with pytest.raises(SetpointError, match=message):
+            parse_local_ned(_setpoint(**fields), 0.0)
+
+
+def test_fault_requests_parse_or_say_what_is_wrong() -> None:
+    f = parse_schedule_entry("30:gps_glitch:north_m=12,duration_s=4")
+    assert (f.kind, f.at_s) == ("gps_glitch", 30)
+    assert (f.arg("north_m"), f.arg("east_m"), f.arg("duration_s")) == (12, 0, 4)
+    assert parse_schedule_entry("5:iot_stop").arg("duration_s") == math.inf
+    assert parse_request({"fault": "battery_jump", "by": -0.2}).args == {"by": -0.2}
+    for text, message in [("link_drop", "expected AT:KIND"), ("3:flood", "unknown fault 'flood'"),
+                          ("3:link_drop:speed=2", "takes no argument 'speed'"),
+                          ("3:link_drop:duration_s", "is not NAME=VALUE"),
+                          ("-1:link_drop", "non-negative"),
+                          ("3:link_drop:duration_s=-2", "not a valid value")]:
+        with pytest.raises(FaultError, match=message):
+            parse_schedule_entry(text)
+    with pytest.raises(FaultError, match="needs \"fault\""):
+        parse_request({"kind": "link_drop"})
+
+
+def test_link_urls() -> None:
+    assert LinkAddress.parse("udpout://127.0.0.1:14540") == LinkAddress(False, "127.0.0.1", 14540)
+    assert LinkAddress.parse("udpout:127.0.0.1:14540") == LinkAddress(False, "127.0.0.1", 14540)
+    assert LinkAddress.parse("udpin://0.0.0.0:14550") == LinkAddress(True, "0.0.0.0", 14550)
+    for bad in ("tcp://1.2.3.4:5", "udpout://nohost", "udpout://h:port"):
+        with pytest.raises(ValueError, match="expected udpout://HOST:PORT"):
+            LinkAddress.parse(bad)
+
+
+def test_charging_time_is_geometric_with_mean_z() -> None:
+    station = ChargingStation(PAPER, random.Random(3))
+    draws = [station.draw_slots() for _ in range(40_000)]
+    z = PAPER.charging.mean_slots
+    assert min(draws) == 1
+    assert sum(draws) / len(draws) == pytest.approx(z, rel=4 * math.sqrt(z * (z - 1) / len(draws)) / z)
+    assert sum(d == 1 for d in draws) / len(draws) == pytest.approx(1 / z, abs=0.01)
+
+
+def test_station_swaps_once_per_visit() -> None:
+    station = ChargingStation(PAPER, random.Random(1))
+    n, e = PAPER.flight.station_ned
+    assert station.step(0.0, n, e, landed=True, armed=False, full=True) is None  # full: nothing to do
+    results = [station.step(t * 0.5, n, e, landed=True, armed=False, full=False) for t in range(400)]
+    swaps = [r for r in results if r is not None]
+    assert len(swaps) == 1 and station.swaps == 1
+    assert station.step(300.0, n + 5, e, landed=True, armed=False, full=False) is None  # off the pad
+
+
+def test_nodes_are_seeded_and_send_at_rate() -> None:
+    a, b = IoTNodes(PAPER, random.Random(9)), IoTNodes(PAPER, random.Random(9))
+    draws_a = [a.send(2, slot, float(slot)) for slot in range(2000)]
+    assert draws_a == [b.send(2, slot, float(slot)) for slot in range(2000)]
+    k, p = PAPER.iot.nodes_per_cell[2], PAPER.iot.p[2]
+    total = sum(len(d) for d in draws_a)
+    assert abs(total - 2000 * k * p) <= 4 * math.sqrt(2000 * k * p * (1 - p))
+    assert [pk.seq for d in draws_a for pk in d if pk.node_index == 0] == list(range(
+        sum(pk.node_index == 0 for d in draws_a for pk in d)))
+
+
+def test_motion_respects_acceleration_and_speed_limits() -> None:
+    limits = Limits(horizontal_mps=12.0, up_mps=3.0, down_mps=1.5, accel_horizontal_mps2=5.0)
+    m = Motion(0.0, 0.0, -10.0)
+    step(m, 1.0, (20.0, 0.0, 0.0), limits, None, motors_on=True)
+    assert m.vn <= 5.0 + 1e-9  # at most a·t after 1 s
+    step(m, 10.0, (20.0, 0.0, 0.0), limits, None, motors_on=True)
+    assert m.vn == pytest.approx(12.0)  # clipped to the limit
+    step(m, 10.0, (0.0, 0.0, 5.0), limits, None, motors_on=True)
+    assert m.down == 0.0 and m.on_ground and m.vn == 0.0  # descended to the ground and stopped
+
+
+def test_stream_rates_follow_world_time_with_wall_caps() -> None:
+    fast, slow = Streams(speedup=20.0), Streams(speedup=0.25)
+    heartbeat, position = 0, 32
+    assert fast.wall_period(heartbeat) == pytest.approx(1 / 20)
+    assert fast.wall_period(position) == pytest.approx(1 / MAX_WALL_HZ)
+    assert slow.wall_period(heartbeat) == 1.0  # never less than 1 Hz of wall time
+    slow.set_interval(position, -1)
+    assert math.isinf(slow.wall_period(position))
+    slow.set_interval(position, 0)
+    assert slow.wall_period(position) == pytest.approx(1 / (20 * 0.25))
