@@ -7,6 +7,8 @@ import json
 
 import aiomqtt
 
+from companion.broker_link import settle
+
 
 def packet_topic(cell: int, node_index: int) -> str:
     return f"fastorslow/iot/{cell}/{node_index}"
@@ -35,9 +37,10 @@ async def publish_all(port: int, messages: list[tuple[str, bytes]], *, client_id
     give_up = loop.time() + deadline
     index = 0
     while index < len(messages):
+        client = aiomqtt.Client("127.0.0.1", port, identifier=client_id, timeout=2,
+                                protocol=aiomqtt.ProtocolVersion.V311)
         try:
-            async with aiomqtt.Client("127.0.0.1", port, identifier=client_id, timeout=2,
-                                      protocol=aiomqtt.ProtocolVersion.V311) as client:
+            async with client:
                 while index < len(messages):
                     topic, payload = messages[index]
                     await client.publish(topic, payload, qos=1)
@@ -48,3 +51,5 @@ async def publish_all(port: int, messages: list[tuple[str, bytes]], *, client_id
             if loop.time() > give_up:
                 raise
             await asyncio.sleep(0.1)
+        finally:
+            settle(client)
