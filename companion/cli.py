@@ -47,6 +47,8 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--store", type=Path, default=Path("companion-packets.sqlite"), metavar="FILE",
                    help="durable packet store (SQLite; default ./companion-packets.sqlite)")
     p.add_argument("--slot-log", type=Path, metavar="FILE", help="each slot as seen and flown (JSON lines)")
+    p.add_argument("--keep-collecting", action="store_true",
+                   help="after the flight ends (or is taken over), keep collecting IoT packets until stopped")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, last line")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     p.set_defaults(run=_fly)
@@ -85,7 +87,8 @@ def _fly(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
                           max_slots=args.slots, time_scale=args.time_scale, slot_log=args.slot_log)
-    summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store))
+    summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
+                              keep_collecting=args.keep_collecting))
     print(table(summary))
     if args.json:
         print(json.dumps(summary.to_dict()), flush=True)
@@ -97,14 +100,21 @@ def _fly(args: argparse.Namespace) -> int:
 
 
 async def fly(
-    config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path
+    config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path,
+    keep_collecting: bool = False,
 ) -> FlightSummary:
     """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
     from companion.iot_side import IotSide as Side
+    from companion.safety import on_stop_signals
 
     async with Side(mqtt, uav_id=uav_id, store=store) as iot:
         mission = await fly_mission(config, connect, iot)
-        if iot.collector is not None:
+        if keep_collecting and iot.collector is not None and not mission.result.outcome.startswith("stopped"):
+            stop = asyncio.Event()
+            on_stop_signals(lambda _name: stop.set())
+            log.info("flight over (%s); collecting IoT packets until stopped", mission.result.outcome)
+            await stop.wait()
+        elif iot.collector is not None:
             # The last slot's packets are still on their way.
             await asyncio.sleep(mission.clock.wall_seconds(config.scenario.uav.slot_s) + 0.3)
         return summarize(config.scenario, config.policy, mission.result, iot.collector)

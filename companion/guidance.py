@@ -2,9 +2,15 @@
 
 Along the route the UAV follows a reference point that starts a slot at the centre of its location
 and moves at `v_a` for the slot, so each slot ends at the centre of location `g + k_a`, as the model
-says, even though the vehicle lags its setpoints. The setpoint is the route tangent times `v_a`, plus a
-pull toward the reference along the track and toward the route across it, altitude held. Flying at
-location centres keeps the reading of `g` at slot boundaries away from location edges.
+says, even though the vehicle lags its setpoints. Flying at location centres keeps the reading of `g`
+at slot boundaries away from location edges. The speed is the reference speed `LEAD_S` ahead (the
+next slot's level is known a slot ahead: positions and energy are deterministic under the policy),
+so a vehicle that tracks velocity with a lag changes speed on time, plus a pull toward the reference
+along the track. The direction is toward a "carrot" on the route `LOOKAHEAD_S` of flight ahead of the
+UAV's projection: it pulls the UAV back onto the route and starts turning before a corner, which a
+vehicle with bounded acceleration cannot turn sharply (at 5 m/s² a 90° corner at v needs a radius of
+about v²/5 m: the UAV leaves the route there by a few metres at 10–15 m/s, whatever the guidance).
+Altitude is held.
 """
 
 from __future__ import annotations
@@ -17,8 +23,13 @@ from policies.scenario import Scenario
 
 ALONG_GAIN = 1.0
 """1/s: how hard the UAV is pulled toward the slot's reference point along the track."""
+LEAD_S = 0.5
+"""s: how far ahead the reference speed is taken (the vehicle's velocity loop lags its setpoint)."""
+LOOKAHEAD_S = 1.0
+"""s of flight at the reference speed: how far ahead of the UAV the carrot is on the route."""
+MIN_LOOKAHEAD_M = 1.0
 CROSS_GAIN = 1.0
-"""1/s: how hard it is pulled back onto the route."""
+"""1/s: flying to a point, how hard the UAV is held on it."""
 ALTITUDE_GAIN = 1.0
 MAX_VERTICAL_MPS = 3.0
 """Climb and descent limit (PX4's MPC_Z_VEL_MAX_UP default)."""
@@ -57,6 +68,17 @@ class SlotPlan:
     start_along_m: float
     speed_mps: float
     duration_s: float
+    next_speed_mps: float = 0.0
+    """The speed of the slot after (the policy's decision there, known now), 0 when it will leave."""
+
+    def reference(self, now_s: float) -> tuple[float, float]:
+        """(along-track distance, speed) of the reference point at autopilot time `now_s`."""
+        elapsed = max(now_s - self.start_s, 0.0)
+        if elapsed <= self.duration_s:
+            return self.start_along_m + self.speed_mps * elapsed, self.speed_mps
+        end = self.start_along_m + self.speed_mps * self.duration_s
+        # Into the next slot (its start is late): carry on at the next slot's speed.
+        return end + self.next_speed_mps * (elapsed - self.duration_s), self.next_speed_mps
 
 
 def clamp(setpoint: Setpoint, limits: Limits) -> Setpoint:
@@ -89,20 +111,21 @@ class Guidance:
     def along_route(self, plan: SlotPlan, now_s: float, north_m: float, east_m: float, down_m: float,
                     along_m: float) -> Setpoint:
         """The setpoint that flies `plan` from the UAV's position (projected at `along_m`)."""
-        elapsed = min(max(now_s - plan.start_s, 0.0), plan.duration_s)
-        reference = plan.start_along_m + plan.speed_mps * elapsed
+        reference, _ = plan.reference(now_s)
+        _, speed_ahead = plan.reference(now_s + LEAD_S)
         length = self.route.length_m
         # Signed along-track gap, the route being closed.
         gap = (reference - along_m + length / 2) % length - length / 2
-        speed = plan.speed_mps + ALONG_GAIN * gap
-        tn, te = self.route.tangent_at(along_m)
-        pn, pe = self.route.point_at(along_m)
-        north = speed * tn + CROSS_GAIN * (pn - north_m)
-        east = speed * te + CROSS_GAIN * (pe - east_m)
         # Never fly backwards along the route: a UAV ahead of its reference waits for it.
-        if north * tn + east * te < 0:
-            north, east = CROSS_GAIN * (pn - north_m), CROSS_GAIN * (pe - east_m)
-        return clamp(Setpoint(north, east, _altitude_hold(down_m, self.limits), _yaw(tn, te)), self.limits)
+        speed = max(speed_ahead + ALONG_GAIN * gap, 0.0)
+        carrot_n, carrot_e = self.route.point_at(along_m + max(speed_ahead * LOOKAHEAD_S, MIN_LOOKAHEAD_M))
+        dn, de = carrot_n - north_m, carrot_e - east_m
+        distance = math.hypot(dn, de)
+        if distance < 1e-6:
+            dn, de = self.route.tangent_at(along_m)
+            distance = 1.0
+        north, east = speed * dn / distance, speed * de / distance
+        return clamp(Setpoint(north, east, _altitude_hold(down_m, self.limits), _yaw(dn, de)), self.limits)
 
     def to_point(self, target_north_m: float, target_east_m: float, north_m: float, east_m: float,
                  down_m: float, speed_mps: float | None = None) -> Setpoint:

@@ -240,13 +240,16 @@ class Mission:
         slot_s = s.uav.slot_s
         k = math.ceil(self.clock.now() / slot_s)
         self.result.first_slot = k
+        self._pre_roll(k)
         stateless = 0
         while True:
             if self.config.max_slots is not None and k - self.result.first_slot >= self.config.max_slots:
                 self.result.end_slot = k
                 return "done"
             await self.clock.sleep_until(k * slot_s)
-            reading = self.mapper.read(self._at(self.vehicle.latest(), k * slot_s), time.monotonic())
+            # Stale: no telemetry for a second of the autopilot's time (a quarter second at least).
+            stale = max(self.clock.wall_seconds(1.0), 0.25)
+            reading = self.mapper.read(self._at(self.vehicle.latest(), k * slot_s), time.monotonic(), stale)
             faults = tuple(sorted(f.name.lower() for f in reading.faults))
             if reading.state is None:
                 stateless += 1
@@ -266,12 +269,28 @@ class Mission:
                 if self.config.charges is not None and self.result.charges >= self.config.charges:
                     self.result.end_slot = k
                     return "done"
+                self._pre_roll(k)
                 continue
             level = self.config.policy.speed_level(state.global_location, state.energy)
             self._fly_slot(k, state, level, TelemetryFault.OFF_ROUTE in reading.faults)
             self._record(self._route_record(k, state, level, faults))
             self.mapper.expect_energy(max(state.energy - s.uav.energy_cost[level], 0))
             k += 1
+
+    def _pre_roll(self, k: int) -> None:
+        """Waiting on the route for slot k: hold the location's centre, but take the first slot's speed
+        up ahead of time (as between slots), so that it is flown at its speed from its start."""
+        s = self.scenario
+        reading = self.mapper.read(self.vehicle.latest(), time.monotonic())
+        if reading.state is None or reading.state.energy == 0 or reading.faults:
+            return
+        state = reading.state
+        level = self.config.policy.speed_level(state.global_location, state.energy)
+        plan = SlotPlan(start_s=(k - 1) * s.uav.slot_s,
+                        start_along_m=(state.global_location + 0.5) * s.route.location_step_m,
+                        speed_mps=0.0, duration_s=s.uav.slot_s, next_speed_mps=s.uav.speeds_mps[level])
+        self._along_hint = state.along_m
+        self.stream.steer = lambda tt: self._along(plan, tt)
 
     def _fly_slot(self, k: int, state: FlightState, level: int, off_route: bool) -> None:
         s = self.scenario
@@ -280,11 +299,16 @@ class Mission:
             target = self.guidance.route.point_at(state.along_m)
             self.stream.steer = lambda tt: self._to_point(target, tt)
             return
+        # Where the model says this slot ends, and what the policy will decide there.
+        next_g = (state.global_location + s.advance[level]) % s.G
+        next_e = state.energy - s.uav.energy_cost[level]
+        next_speed = s.uav.speeds_mps[self.config.policy.speed_level(next_g, next_e)] if next_e > 0 else 0.0
         plan = SlotPlan(
             start_s=k * s.uav.slot_s,
             start_along_m=(state.global_location + 0.5) * s.route.location_step_m,
             speed_mps=s.uav.speeds_mps[level],
             duration_s=s.uav.slot_s,
+            next_speed_mps=next_speed,
         )
         self._along_hint = state.along_m
         self.stream.steer = lambda tt: self._along(plan, tt)

@@ -27,8 +27,8 @@ class Takeover:
 
     def describe(self) -> str:
         wanted = ", ".join(sorted(m.value for m in self.expected))
-        return (f"vehicle switched to {self.mode.value} (the companion expected {wanted}): "
-                "a pilot has taken over")
+        return (f"vehicle switched to {self.mode.value} (the companion expected {wanted}): a pilot, a "
+                "ground station or the autopilot's failsafe has the vehicle")
 
 
 class Authority:

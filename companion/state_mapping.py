@@ -88,8 +88,12 @@ class StateMapper:
         """What the model says the energy will be at the next reading (None: no prediction)."""
         self.predicted_energy = energy
 
-    def read(self, t: Telemetry | None, wall_now_s: float) -> StateReading:
-        if t is None or wall_now_s - t.received_wall_s > self.stale_after_s:
+    def read(
+        self, t: Telemetry | None, wall_now_s: float, stale_after_s: float | None = None
+    ) -> StateReading:
+        """Judge one snapshot; `stale_after_s` (wall seconds) overrides the default for this reading."""
+        stale = self.stale_after_s if stale_after_s is None else stale_after_s
+        if t is None or wall_now_s - t.received_wall_s > stale:
             return StateReading(None, frozenset({TelemetryFault.STALE}))
         if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
             return StateReading(None, frozenset({TelemetryFault.NOT_FINITE}))

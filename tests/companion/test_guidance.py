@@ -28,9 +28,26 @@ def test_cross_track_error_pulls_back_onto_the_route_and_altitude_is_held() -> N
     guidance = Guidance(PAPER)
     plan = SlotPlan(0.0, 30.0, 5.0, 1.0)
     sp = guidance.along_route(plan, 0.0, north_m=30.0, east_m=-2.0, down_m=-18.0, along_m=30.0)
-    assert sp.east_mps > 0  # back toward east = 0
-    assert sp.north_mps == pytest.approx(5.0)
+    assert sp.east_mps > 0  # back toward east = 0, at the level's speed
+    assert math.hypot(sp.north_mps, sp.east_mps) == pytest.approx(5.0)
     assert sp.down_mps < 0  # climb back to 20 m
+
+
+def test_the_next_slots_speed_is_taken_ahead_of_the_boundary() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(0.0, 12.5, 5.0, 1.0, next_speed_mps=15.0)
+    early = guidance.along_route(plan, 0.5, 15.0, 0.0, -20.0, along_m=15.0)
+    late = guidance.along_route(plan, 0.8, 16.5, 0.0, -20.0, along_m=16.5)
+    assert early.north_mps == pytest.approx(5.0)
+    assert late.north_mps == pytest.approx(15.0)  # 0.3 s ahead is the next slot
+
+
+def test_corners_are_turned_ahead_of_time() -> None:
+    guidance = Guidance(PAPER)
+    plan = SlotPlan(0.0, 57.5, 10.0, 1.0, next_speed_mps=10.0)
+    # 1 m before the first corner at 10 m/s: 0.3 s ahead is already the second leg (east).
+    sp = guidance.along_route(plan, 0.15, 59.0, 0.0, -20.0, along_m=59.0)
+    assert sp.east_mps > 5.0 and abs(sp.north_mps) < 5.0
 
 
 def test_a_lagging_uav_speeds_up_and_one_ahead_never_flies_backwards() -> None:
@@ -44,12 +61,12 @@ def test_a_lagging_uav_speeds_up_and_one_ahead_never_flies_backwards() -> None:
 
 def test_the_route_wraps_at_the_last_corner() -> None:
     guidance = Guidance(PAPER)
-    plan = SlotPlan(0.0, 238.0, 5.0, 1.0)  # 2 m before the end of the closed route
+    plan = SlotPlan(0.0, 238.0, 5.0, 1.0, next_speed_mps=5.0)  # 2 m before the end of the closed route
     sp = guidance.along_route(plan, 1.0, north_m=0.0, east_m=1.0, down_m=-20.0, along_m=239.0)
-    # The last leg flies west to the first corner; the reference (243 m = 3 m into the next round)
-    # is 4 m ahead, not 236 m behind.
-    assert sp.east_mps == pytest.approx(-9.0)
-    assert sp.north_mps == pytest.approx(0.0)
+    # The reference (243 m = 3 m into the next round) is 4 m ahead, not 236 m behind: 5 m/s plus
+    # 1/s × 4 m, toward the carrot 5 m ahead, past the corner on the first leg (flown north).
+    assert math.hypot(sp.north_mps, sp.east_mps) == pytest.approx(9.0)
+    assert sp.north_mps > 0
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,47 @@
+"""The companion as a real process (`python -m companion fly`), for end-to-end tests.
+
+Each test starts it listening on a free UDP port, then the mock autopilot sending to that port
+(`mock_autopilot_factory`, tests/conftest.py), and a real mosquitto where MQTT is involved.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from companion_process import CompanionProcess
+
+from policies.artifact import write_artifact
+from policies.model import Model
+from policies.scenario import load
+from policies.solver import solve_average
+
+
+@pytest.fixture(scope="session")
+def tiny_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The exact average-reward optimum of `tiny`, as a policy artifact."""
+    scenario = load("tiny")
+    solution = solve_average(Model(scenario))
+    return write_artifact(tmp_path_factory.mktemp("policy") / "tiny-exact-average", scenario, solution.policy,
+                          algorithm="exact-average", objective="average", hyperparameters={}, steps=None,
+                          seed=None)
+
+
+@pytest.fixture
+def companion_factory(tmp_path: Path) -> Iterator[Callable[..., CompanionProcess]]:
+    started: list[CompanionProcess] = []
+
+    def start(port: int, policy: Path, **kwargs: Any) -> CompanionProcess:
+        directory = tmp_path / f"companion-{len(started)}"
+        directory.mkdir()
+        companion = CompanionProcess(directory, port, policy, **kwargs)
+        started.append(companion)
+        return companion
+
+    yield start
+    for companion in started:
+        if companion.process.poll() is None:
+            companion.process.kill()
+            companion.process.wait()

@@ -1,0 +1,100 @@
+"""The companion flying the mock autopilot through real sockets, checked against the mock's ground truth."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from companion_process import CompanionProcess
+from mock_autopilot import MockAutopilot, free_udp_port
+from mqtt_broker import MosquittoBroker
+
+from policies.air import RouteGeometry, energy_units, global_location
+from policies.scenario import Scenario, load
+
+pytestmark = pytest.mark.e2e
+
+SPEEDUP = 5.0
+
+
+def flown_at_slot_starts(scenario: Scenario, records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    """The mock's state at each slot's exact start, k·slot_s, from its truth log.
+
+    The mock writes a slot's record at its first tick after the start (tens of milliseconds of world
+    time later under a speedup, while the UAV moves and the battery drains): interpolate back between
+    the slot's record and the one before. Along-track distance wraps with the closed route.
+    """
+    length = scenario.route.length_m
+    out: dict[int, dict[str, Any]] = {}
+    for before, record in itertools.pairwise(records):
+        start = record["slot"] * scenario.uav.slot_s
+        if record["slot"] != before["slot"] + 1 or record["t"] <= before["t"]:
+            continue
+        late = (record["t"] - start) / (record["t"] - before["t"])
+        moved = (record["along_m"] - before["along_m"] + length / 2) % length - length / 2
+        along = (record["along_m"] - late * moved) % length
+        battery = record["battery"] - late * (record["battery"] - before["battery"])
+        g = global_location(scenario, along)
+        out[record["slot"]] = {**record, "along_m": along, "battery": battery, "g": g,
+                               "cell": g // scenario.L, "location": g % scenario.L,
+                               "energy_units": energy_units(scenario, battery)}
+    return out
+
+
+def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    mosquitto: MosquittoBroker, tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--charges", "2"])
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=3, mqtt=mosquitto.url)
+    assert companion.wait(timeout=50) == 0, companion.stderr()[-3000:]
+    at_end = mock.status()  # the companion ends on the route, where it came back to after charge 2
+    summary = companion.summary()
+    assert summary["outcome"] == "done"
+    assert summary["charges"] == 2
+    assert len(mock.events("battery_swapped")) == 2
+
+    seen = companion.slots()
+    truth = flown_at_slot_starts(load("tiny"), mock.truth("slot"))
+    route = [r for r in seen if r["kind"] == "route"]
+    assert len(route) >= 6
+    # Every slot the companion decided in: the mock flew it at the same place and energy.
+    for record in route:
+        flown = truth[record["slot"]]
+        assert (record["global_location"], record["cell"], record["location"], record["energy"]) == (
+            flown["g"], flown["cell"], flown["location"], flown["energy_units"]), (record, flown)
+        assert flown["mode"] == "OFFBOARD" and flown["over_route"]
+
+    # Each charge: left at g with energy 0, came back to g, full again.
+    depleted = [i for i, r in enumerate(seen) if r["kind"] == "depleted"]
+    assert len(depleted) == 2
+    tiny = load("tiny")
+    for i in depleted:
+        left = seen[i]
+        assert truth[left["slot"]]["energy_units"] == 0
+        if i == depleted[-1]:
+            # The flight ended on coming back: over the centre of the location it left, at altitude.
+            centre = RouteGeometry.of(tiny).point_at((left["global_location"] + 0.5) * 5.0)
+            assert math.dist(centre, (at_end["north"], at_end["east"])) < 1.5
+            assert abs(-at_end["down"] - tiny.flight.altitude_m) < 1.5
+            assert at_end["mode"] == "HOLD"
+            assert all(r["kind"] == "away" for r in seen[i + 1:])
+            continue
+        back = next(r for r in seen[i + 1:] if r["kind"] != "away")
+        assert back["kind"] == "route"
+        assert back["global_location"] == left["global_location"]
+        assert truth[back["slot"]]["g"] == left["global_location"]
+        assert truth[back["slot"]]["over_route"]
+        assert all(r["kind"] == "away" for r in seen[i + 1:seen.index(back)])
+        # Between leaving and coming back the mock swapped the battery at the station.
+        swaps = [e for e in mock.events("battery_swapped") if left["slot"] <= e["t"] <= back["slot"]]
+        assert len(swaps) == 1
+    # The slots are consecutive: nothing skipped, nothing counted twice.
+    slots = [r["slot"] for r in seen]
+    assert slots == list(range(slots[0], slots[0] + len(slots)))
