@@ -1,0 +1,124 @@
+"""D3QL: the dueling head and the double-Q target on hand-made numbers, and short runs on `tiny`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from policies import d3ql
+from policies.evaluation import exact_figures
+from policies.model import Model
+from policies.solver import solve_average, solve_discounted
+
+
+def test_dueling_head_subtracts_the_mean_advantage():
+    value = torch.tensor([[1.0], [2.0]])
+    advantage = torch.tensor([[1.0, 2.0, 3.0], [0.0, 0.0, 3.0]])
+    q = d3ql.dueling_q(value, advantage)
+    # Row means of the advantage: 2 and 1.
+    assert torch.equal(q, torch.tensor([[0.0, 1.0, 2.0], [1.0, 1.0, 4.0]]))
+    # The value stream is the mean Q: V and A are identifiable.
+    assert torch.equal(q.mean(dim=1, keepdim=True), value)
+
+
+def test_double_q_target_online_picks_target_values():
+    reward = torch.tensor([1.0, 2.0])
+    discount = torch.tensor([0.9, 0.5])  # γ^τ: one slot at γ = 0.9, and an away period
+    span = torch.tensor([1.0, 3.0])  # 1 + γ + … + γ^(τ−1)
+    next_online = torch.tensor([[1.0, 5.0, 2.0], [3.0, 0.0, 1.0]])  # picks levels 1 and 0
+    next_target = torch.tensor([[10.0, 20.0, 30.0], [40.0, 50.0, 60.0]])  # values 20 and 40
+    y = d3ql.double_q_target(reward, discount, span, next_online, next_target, center=0.5)
+    assert torch.allclose(y, torch.tensor([1 - 0.5 * 1 + 0.9 * 20, 2 - 0.5 * 3 + 0.5 * 40]))
+    # Not the target network's own maximum (30, 60), as plain DQN would take.
+    plain = reward - 0.5 * span + discount * next_target.max(dim=1).values
+    assert not torch.allclose(y, plain)
+
+
+def test_replay_buffer_wraps_around_and_keeps_the_newest():
+    buffer = d3ql.ReplayBuffer(4, np.random.default_rng(0))
+    for k in range(6):
+        x = np.full((1, 3), k, dtype=np.float32)
+        buffer.add(x, np.array([k % 2]), np.array([float(k)]), np.array([0.9]), np.array([1.0]),
+                   np.array([False]), x + 1)
+    assert buffer.size == 4
+    assert sorted(buffer.rewards.tolist()) == [2.0, 3.0, 4.0, 5.0]
+    s, _, r, discount, span, s_next = buffer.sample(64, away_discount=0.1, away_span=7.0)
+    assert torch.equal(s[:, 0], r) and torch.equal(s_next[:, 0], r + 1)
+    assert torch.all(discount == 0.9) and torch.all(span == 1.0)  # nothing away: own values kept
+
+
+def test_pooled_away_periods_replace_only_the_away_transitions():
+    buffer = d3ql.ReplayBuffer(2, np.random.default_rng(0))
+    x = np.zeros((2, 3), dtype=np.float32)
+    buffer.add(x, np.array([0, 1]), np.array([1.0, 2.0]), np.array([0.9, 0.3]), np.array([1.0, 5.0]),
+               np.array([False, True]), x)
+    _, a, _, discount, span, _ = buffer.sample(64, away_discount=0.5, away_span=4.0)
+    assert torch.all(discount[a == 0] == 0.9) and torch.all(span[a == 0] == 1.0)
+    assert torch.all(discount[a == 1] == 0.5) and torch.all(span[a == 1] == 4.0)
+
+
+def test_same_seed_same_network(tiny):
+    config = d3ql.D3QLConfig(learning_starts=200)
+    first = d3ql.train(tiny, 1_000, seed=3, config=config)
+    second = d3ql.train(tiny, 1_000, seed=3, config=config)
+    other = d3ql.train(tiny, 1_000, seed=4, config=config)
+    assert first.weights.keys() == second.weights.keys()
+    assert all(np.array_equal(first.weights[k], second.weights[k]) for k in first.weights)
+    assert not all(np.array_equal(first.weights[k], other.weights[k]) for k in first.weights)
+
+
+def test_weights_rebuild_the_same_greedy_policy(tiny):
+    result = d3ql.train(tiny, 1_000, seed=0, config=d3ql.D3QLConfig(learning_starts=200))
+    network = d3ql.network_from_weights(result.weights, tiny.A)
+    assert np.array_equal(d3ql.greedy_actions(network, tiny), result.actions)
+
+
+def test_steps_are_counted_per_environment_slot(tiny):
+    result = d3ql.train(tiny, 1_001, seed=0, config=d3ql.D3QLConfig(n_envs=8, learning_starts=200))
+    assert result.steps == 1_008  # whole iterations of 8 environments
+
+
+def flight_mismatches(scenario, policy, optimal, q, min_gap):
+    """States of the policy's flight from (0, E) where it differs from `optimal` by more than min_gap."""
+    model = Model(scenario)
+    g, e, out, seen = 0, scenario.E, [], set()
+    while (g, e) not in seen:
+        seen.add((g, e))
+        a, b = int(policy[g, e]), int(optimal[g, e])
+        if a != b and q[g, e, b] - q[g, e, a] > min_gap:
+            out.append((g, e, a, b))
+        g, e = (g + model.advance[a]) % scenario.G, e - int(model.energy_cost[a])
+        if e <= 0:
+            e = scenario.E
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_short_run_on_tiny_reaches_the_discounted_optimum(tiny, seed):
+    model = Model(tiny)
+    best = solve_discounted(model)
+    q = model.flying_reward[:, None, :] + tiny.gamma * best.values[model.flying_next]
+    result = d3ql.train(tiny, 20_000, seed)
+    # 13 of tiny's 96 decision states are near-ties, the two levels within 0.05 (1% of Ω) of each
+    # other; the next smallest gap is 0.12. Telling near-ties apart through the packet noise would
+    # take far more slots than a test should fly, so they are left out; every other state counts.
+    assert flight_mismatches(tiny, result.actions, best.policy, q, min_gap=0.1) == []
+    ratio = exact_figures(tiny, result.actions).value_start / exact_figures(tiny, best.policy).value_start
+    assert ratio > 0.999
+
+
+def test_short_average_run_beats_the_discounted_optimum(tiny):
+    # With z = 10 on tiny, the γ = 0.9 optimum leaves 0.6% of the gain on the table.
+    world = tiny.with_charging_time(10.0)
+    model = Model(world)
+    best = solve_average(model)
+    paper_objective = exact_figures(world, solve_discounted(model).policy).gain
+    assert paper_objective < best.gain * 0.995
+    result = d3ql.train(world, 20_000, 0, d3ql.D3QLConfig(objective="average"))
+    assert exact_figures(world, result.actions).gain == pytest.approx(best.gain, rel=1e-9)
+
+
+def test_unknown_hyperparameter_is_named():
+    with pytest.raises(ValueError, match="learning_rat"):
+        d3ql.D3QLConfig().with_overrides(learning_rat=0.1)
