@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-from companion_process import CompanionProcess
+from companion_process import CompanionProcess, wait_until
 from mock_autopilot import MockAutopilot, free_udp_port
 from mqtt_broker import MosquittoBroker
 
@@ -98,3 +99,80 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     # The slots are consecutive: nothing skipped, nothing counted twice.
     slots = [r["slot"] for r in seen]
     assert slots == list(range(slots[0], slots[0] + len(slots)))
+
+
+def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy)
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=4)
+    wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
+    assert mock.control({"fault": "pilot_takeover"})["ok"]
+    taken = time.monotonic()
+    # The companion lets go at once: it stops, says why, and hands nothing back (exit code 4).
+    assert companion.wait(timeout=5) == 4
+    assert time.monotonic() - taken < 3.0
+    assert companion.summary()["outcome"] == "pilot_takeover"
+    assert "a pilot, a ground station or the autopilot's failsafe has the vehicle" in companion.stderr()
+    time.sleep(1.0)
+    modes = mock.events("mode")
+    pilot = next(i for i, e in enumerate(modes) if e["to"] == "POSCTL")
+    assert modes[pilot]["source"] == "pilot"
+    # Nothing after it came from the companion: no OFFBOARD again, no HOLD, no LAND.
+    assert [e for e in modes[pilot + 1:] if e["source"] == "command"] == []
+    assert mock.status()["mode"] == "POSCTL"
+    # It never decided another slot after the takeover.
+    last_decided = companion.route_slots()[-1]["autopilot_time_s"]
+    takeover_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "pilot_takeover")
+    assert last_decided <= takeover_t + 1.0
+
+
+def test_a_link_drop_and_a_broker_outage_lose_no_packet(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    mosquitto_factory: Callable[..., MosquittoBroker], tiny_policy: Path,
+) -> None:
+    broker = mosquitto_factory(persistence=True)  # keeps the companion's session across a restart
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy, mqtt=broker.url, extra=["--keep-collecting"])
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=5, mqtt=broker.url)
+    wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
+    # The broker goes away for a while, and comes back.
+    broker.stop()
+    time.sleep(1.5)
+    broker.restart()
+    wait_until(lambda: mock.status()["packets_published"] > 0 and len(companion.route_slots()) >= 6,
+               timeout=30, what="packets again after the outage")
+    # The MAVLink link drops for 2 s of world time: the autopilot's offboard failsafe takes the
+    # vehicle (POSCTL); the companion lets go and goes on collecting.
+    assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]
+    wait_until(lambda: "pilot, a ground station or the autopilot's failsafe" in companion.stderr(),
+               timeout=15, what="the companion to let go after the link drop")
+    time.sleep(1.0)
+    # Stop the nodes, let the last publishes be acknowledged, stop the mock.
+    assert mock.control({"fault": "iot_stop"})["ok"]
+    time.sleep(1.0)
+    published = mock.stop()
+    assert published is not None
+    assert published["packets_published"] > 20
+    assert published["packets_unpublished"] > 0  # the outage really cost the mock some publishes
+    store = companion.store
+    wait_until(lambda: stored_rows(store) >= published["packets_published"], timeout=10,
+               what="the store to hold every published packet")
+    companion.terminate()
+    assert companion.wait(timeout=10) == 4  # the flight ended in the autopilot's hands
+    summary = companion.summary()
+    assert summary["packets_stored"] == published["packets_published"]
+    assert stored_rows(store) == published["packets_published"]
+
+
+def stored_rows(store: Path) -> int:
+    from companion.packet_store import PacketStore
+
+    if not store.exists():
+        return 0
+    with PacketStore(store) as packets:
+        return packets.count()
