@@ -6,7 +6,7 @@ import importlib
 
 from policies.commands import Subparsers
 
-TRAINERS = ("policies.commands.train_qlearning",)
+TRAINERS = ("policies.commands.train_qlearning", "policies.commands.train_d3ql")
 """Modules whose `register(subparsers)` adds `policies train <algorithm>`."""
 
 

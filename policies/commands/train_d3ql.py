@@ -1,0 +1,79 @@
+"""`policies train d3ql --scenario S --steps N --seed K [--objective discounted|average] --out ART`.
+
+The progress bar shows environment steps per second and the exact gain (and, for the discounted
+objective, the exact start value) of the greedy policy, evaluated every `--report-every` steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from tqdm import tqdm
+
+from policies.artifact import write_artifact
+from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.d3ql import D3QLConfig, Progress, train
+from policies.evaluation import exact_figures
+from policies.hyperparameters import add_arguments, from_arguments
+
+
+def register(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("d3ql", help="deep dueling double Q-learning (paper Algorithm 1)", description=__doc__)
+    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
+    p.add_argument("--steps", type=int, required=True, help="environment steps (slots summed over the batch)")
+    p.add_argument("--seed", type=int, required=True, help="seed of the simulator, the network and the exploration")
+    p.add_argument("--out", required=True, metavar="ARTIFACT", help="artifact directory to write")
+    p.add_argument("--report-every", type=int, default=0, metavar="STEPS",
+                   help="evaluate the greedy policy exactly every this many steps (default: 50 times a run)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_arguments(p, D3QLConfig)
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.steps < 1:
+        raise CommandError(f"--steps: expected a positive number of steps, got {args.steps}")
+    try:
+        config = from_arguments(D3QLConfig, args)
+    except (TypeError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+    if config.n_envs < 1:
+        raise CommandError(f"--n-envs: expected at least 1 environment, got {config.n_envs}")
+    report_every = args.report_every or max(config.n_envs, args.steps // 50)
+
+    bar = tqdm(total=args.steps, unit="step", unit_scale=True, disable=args.no_progress, desc="d3ql")
+
+    def show(progress: Progress) -> None:
+        figures = exact_figures(scenario, progress.actions)
+        shown = {"gain": f"{figures.gain:.4f}", "eps": f"{progress.epsilon:.2f}",
+                 "steps/s": f"{progress.steps_per_second:,.0f}"}
+        if config.objective == "discounted":
+            shown["value_start"] = f"{figures.value_start:.3f}"
+        bar.set_postfix(shown)
+        bar.update(min(progress.steps, args.steps) - bar.n)
+
+    result = train(scenario, args.steps, args.seed, config, report_every=report_every, on_progress=show)
+    bar.close()
+    hyperparameters: dict[str, Any] = config.to_dict()
+    hyperparameters["gamma"] = config.average_gamma if config.objective == "average" else scenario.gamma
+    out = write_artifact(
+        args.out,
+        scenario,
+        result.actions,
+        algorithm="d3ql",
+        objective=config.objective,
+        hyperparameters=hyperparameters,
+        steps=result.steps,
+        seed=args.seed,
+        weights=dict(result.weights),
+    )
+    summary: dict[str, Any] = {"scenario": scenario.name, "algorithm": "d3ql", "objective": config.objective,
+                               "steps": result.steps}
+    summary.update(exact_figures(scenario, result.actions).to_dict())
+    summary.update({"seconds": result.seconds, "steps_per_second": result.steps / result.seconds,
+                    "artifact": str(out)})
+    emit(summary, args.json)
+    return 0
