@@ -81,6 +81,8 @@ class Forwarder:
         while True:
             client = make_client(self.ground, identifier=self.client_id, persistent_session=False)
             try:
+                # A batch is `batch` publishes in flight at once, by design: no warning for it.
+                client.pending_calls_threshold = self.batch + 10
                 async with client:
                     self._connected = True
                     self.connections += 1

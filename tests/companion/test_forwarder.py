@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import aiomqtt
+import pytest
 from iot_traffic import traffic
 from mqtt_broker import MosquittoBroker
 
@@ -66,7 +67,9 @@ def expected(messages: list[tuple[str, bytes]]) -> set[tuple[str, int]]:
     return {(json.loads(payload)["node"], json.loads(payload)["seq"]) for _, payload in messages}
 
 
-async def test_forwards_every_stored_packet(mosquitto: MosquittoBroker, tmp_path: Path) -> None:
+async def test_forwards_every_stored_packet(
+    mosquitto: MosquittoBroker, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     messages = traffic(60)
     ground = Ground()
     await ground.start(mosquitto.port, "u1")
@@ -80,6 +83,7 @@ async def test_forwards_every_stored_packet(mosquitto: MosquittoBroker, tmp_path
         assert forwarder.forwarded == store.count_forwarded() == 60
     await ground.stop()
     assert set(ground.seen) == expected(messages)
+    assert not [r for r in caplog.records if "pending publish calls" in r.getMessage()]
 
 
 async def test_marked_forwarded_only_after_the_puback(mosquitto: MosquittoBroker, tmp_path: Path) -> None:
