@@ -19,10 +19,12 @@ from policies.hyperparameters import add_arguments, from_arguments
 
 
 def register(subparsers: Subparsers) -> None:
-    p = subparsers.add_parser("d3ql", help="deep dueling double Q-learning (paper Algorithm 1)", description=__doc__)
+    p = subparsers.add_parser(
+        "d3ql", help="deep dueling double Q-learning (paper Algorithm 1)", description=__doc__
+    )
     p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     p.add_argument("--steps", type=int, required=True, help="environment steps (slots summed over the batch)")
-    p.add_argument("--seed", type=int, required=True, help="seed of the simulator, the network and the exploration")
+    p.add_argument("--seed", type=int, required=True, help="seed of simulator, network and exploration")
     p.add_argument("--out", required=True, metavar="ARTIFACT", help="artifact directory to write")
     p.add_argument("--report-every", type=int, default=0, metavar="STEPS",
                    help="evaluate the greedy policy exactly every this many steps (default: 50 times a run)")
