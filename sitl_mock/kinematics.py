@@ -79,6 +79,10 @@ def step(motion: Motion, dt: float, target: tuple[float, float, float], limits: 
         motion.down = min(motion.down + motion.vd * dt, 0.0)
         return
     tn, te, td = clip_target(*target, limits)
+    if motion.on_ground and motion.down >= 0.0 and td >= 0.0:
+        # Landed and not asked to climb: a multirotor on its skids does not slide.
+        motion.vn = motion.ve = motion.vd = motion.an = motion.ae = 0.0
+        return
     remaining = dt
     while remaining > 1e-9:
         h = min(SUBSTEP_S, remaining)
