@@ -151,6 +151,7 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]
     wait_until(lambda: "pilot, a ground station or the autopilot's failsafe" in companion.stderr(),
                timeout=15, what="the companion to let go after the link drop")
+    assert mock.events("offboard_lost"), "the link drop did not trip the offboard failsafe"
     time.sleep(1.0)
     # Stop the nodes, let the last publishes be acknowledged, stop the mock.
     assert mock.control({"fault": "iot_stop"})["ok"]
