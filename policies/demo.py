@@ -9,6 +9,7 @@ start value, and the gain as a fraction of the gain-optimal policy's.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Sequence
 
@@ -43,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         scenario = load(args.scenario)
     except ScenarioError as exc:
-        print(f"demo: error: {exc}")
+        print(f"demo: error: {exc}", file=sys.stderr)
         return 2
     model = model_of(scenario)
     print(

@@ -114,4 +114,3 @@ def test_discounted_optimum_flies_worse_than_always_slowest(paper, z):
     scenario = paper.with_charging_time(z)
     disc = solve_discounted(Model(scenario))
     assert exact_figures(scenario, disc.policy).gain < exact_figures(scenario, fixed_speed(scenario, 0)).gain
-

@@ -1,0 +1,78 @@
+"""The batched simulator against the exact model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from policies.baselines import fixed_speed
+from policies.model import Model
+from policies.simulator import BatchSimulator
+
+
+def test_every_step_follows_the_models_transitions(tiny):
+    model = Model(tiny)
+    sim = BatchSimulator(tiny, n=200, seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        before = sim.state_indices()
+        deciding = sim.deciding()
+        actions = rng.integers(0, tiny.A, size=sim.n)
+        sim.step(actions)
+        after = sim.state_indices()
+        g, e = np.divmod(before, model.E + 1)
+        flying = before < model.n_flying
+        want = model.flying_next[g[flying], e[flying], actions[flying]]
+        assert np.array_equal(after[flying], want)
+        # Charging CH(g) either stays or comes back full at (g, E).
+        ch = ~flying
+        gch = before[ch] - model.n_flying
+        assert np.all((after[ch] == before[ch]) | (after[ch] == gch * (model.E + 1) + model.E))
+        assert np.array_equal(deciding, flying & (e >= 1))
+
+
+def test_packets_and_rewards_have_the_models_means(paper):
+    model = Model(paper)
+    sim = BatchSimulator(paper, n=4000, seed=1)
+    # Spread the batch over the route first, then compare per-slot means to the model's.
+    policy = fixed_speed(paper, 1)
+    for _ in range(50):
+        sim.step_policy(policy)
+    deciding = sim.deciding()
+    g = sim.g.copy()
+    step = sim.step_policy(policy)
+    want_reward = model.flying_reward[g[deciding], 1]
+    assert np.mean(step.reward[deciding] - want_reward) == pytest.approx(0.0, abs=0.05)
+    assert np.all(step.energy_used[deciding] == 3)
+    assert np.all(step.reward[~deciding] == 0.0)
+
+
+def test_charging_time_is_geometric_with_mean_z(paper):
+    sim = BatchSimulator(paper, n=20_000, seed=2)
+    sim.e[:] = 0  # every UAV depletes now
+    sim.step(np.zeros(sim.n, dtype=np.int64))
+    assert sim.is_charging.all()
+    away = np.zeros(sim.n)
+    back = np.zeros(sim.n, dtype=bool)
+    full = np.zeros(sim.n, dtype=bool)
+    for _ in range(1000):  # P(a swap takes > 1000 slots) = 0.9^1000: never
+        away += ~back
+        sim.step(np.zeros(sim.n, dtype=np.int64))
+        returning = ~back & ~sim.is_charging
+        full[returning] = sim.e[returning] == paper.E
+        back |= returning
+        if back.all():
+            break
+    assert back.all() and full.all()
+    assert away.min() >= 1
+    assert away.mean() == pytest.approx(paper.z, rel=0.03)
+
+
+def test_same_seed_same_flight(tiny):
+    policy = fixed_speed(tiny, 0)
+    runs = []
+    for seed in (7, 7, 8):
+        sim = BatchSimulator(tiny, n=16, seed=seed)
+        runs.append(np.array([sim.step_policy(policy).reward for _ in range(100)]))
+    assert np.array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])
