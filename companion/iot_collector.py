@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import sqlite3
 import time
 from collections import Counter
 
@@ -119,6 +120,9 @@ class IotCollector:
                 await self._session()
             except aiomqtt.MqttError as error:
                 LOG.warning("IoT collector: broker %s: %s", self.broker.url, error)
+            except sqlite3.Error as error:
+                LOG.error("IoT collector: the store could not commit (%s); nothing of the batch was acked, "
+                          "the broker resends it after the reconnection", error)
             except Exception:
                 # Whatever went wrong, the flight goes on and the broker keeps what was not acked.
                 LOG.exception("IoT collector: connection dropped after an unexpected error")
