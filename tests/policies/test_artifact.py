@@ -125,3 +125,17 @@ def test_refuses_to_write_a_bad_policy(tmp_path, tiny):
         )
     with pytest.raises(ArtifactError, match="objective 'fast'"):
         write(tmp_path / "b", tiny, objective="fast")
+
+
+def test_pretrained_paths_and_every_shipped_artifact_reads_against_its_scenario():
+    from policies import pretrained
+    from policies.scenario import load
+
+    assert pretrained.path("paper").name == "paper-d3ql-average"
+    assert pretrained.path("tiny", "qlearning", "discounted").name == "tiny-qlearning-discounted"
+    for name in pretrained.available():
+        art = read_artifact(pretrained.PRETRAINED_DIR / name)
+        assert art.scenario is not None
+        scenario = load(art.scenario.name)
+        assert name == f"{scenario.name}-{art.algorithm}-{art.objective}"
+        read_artifact(pretrained.PRETRAINED_DIR / name, scenario)

@@ -1,0 +1,21 @@
+"""Policies shipped with the package: artifact directories `<scenario>-<algorithm>-<objective>/`.
+
+Each is a policy artifact (`policies.artifact`), read with `read_artifact(path(...), scenario)`
+so that it is refused for any other world.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+PRETRAINED_DIR = Path(__file__).resolve().parent
+
+
+def path(scenario_name: str, algorithm: str = "d3ql", objective: str = "average") -> Path:
+    """Where the shipped artifact for this scenario, algorithm and objective lives (it may not exist)."""
+    return PRETRAINED_DIR / f"{scenario_name}-{algorithm}-{objective}"
+
+
+def available() -> list[str]:
+    """Names of the shipped artifacts (directories holding a manifest)."""
+    return sorted(p.name for p in PRETRAINED_DIR.iterdir() if (p / "manifest.json").is_file())
