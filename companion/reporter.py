@@ -6,7 +6,8 @@ Topics under `fastorslow/uav/<uav_id>/`:
   does (within 1.5 × keepalive), and `offline()` says it explicitly on a clean stop.
 - `slot`: QoS 0, `{"schema": "fast-or-slow/uav-slot/1", "uav_id", "ts", **fields}`, one per slot.
 - `event`: QoS 1, `{"schema": "fast-or-slow/uav-event/1", "uav_id", "ts", "kind", **fields}`.
-`ts` is the companion's wall clock (UNIX seconds) when the report was made.
+`ts` is the companion's wall clock (UNIX seconds) when the report was made, unless the caller's
+fields carry a `ts` of their own; `schema` and `uav_id` are always the reporter's.
 
 The flight never waits for the broker: `slot()` and `event()` only put the report in a queue and
 return. Slot telemetry is a bounded queue that drops its oldest reports while the broker is away (the
@@ -158,7 +159,11 @@ class Reporter:
     # --- behind the scenes -------------------------------------------------------------------------
 
     def _report(self, schema: str, fields: Mapping[str, Any]) -> bytes:
-        return encode({"schema": schema, "uav_id": self.uav_id, "ts": self.clock(), **fields})
+        # The caller may give its own `ts`; `schema` and `uav_id` are the reporter's, whatever it gives.
+        report: dict[str, Any] = {"schema": schema, "uav_id": self.uav_id, "ts": self.clock()}
+        report.update(fields)
+        report.update(schema=schema, uav_id=self.uav_id)
+        return encode(report)
 
     def _status(self, state: str) -> bytes:
         return encode({"schema": STATUS_SCHEMA, "uav_id": self.uav_id, "state": state, "ts": self.clock()})

@@ -60,7 +60,7 @@ async def test_online_slots_events_and_a_clean_offline(mosquitto: MosquittoBroke
         reporter = Reporter(mosquitto.url, uav_id="u1", backoff=Backoff(0.05, 0.3))
         reporter.online()
         reporter.slot({"slot": 3, "cell": 0, "location": 2, "energy": 117, "speed_level": 1, "d": 4})
-        reporter.event("charge", {"phase": "landed", "nan_reading": float("nan")})
+        reporter.event("charge", {"phase": "landed", "nan_reading": float("nan"), "schema": "mine"})
         got = await gather_messages(ground, 3, 5.0)
         await reporter.offline()
         got += await gather_messages(ground, 1, 3.0)
