@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -106,3 +107,36 @@ async def test_reporter_status_through_the_embedded_broker() -> None:
             await ground.subscribe("fastorslow/uav/demo/status", qos=1)
             message = await asyncio.wait_for(anext(ground.messages), 5)
         assert isinstance(message.payload, bytes) and b'"offline"' in message.payload
+
+
+async def test_last_will_through_the_embedded_broker() -> None:
+    """The demo's broker also says offline for a companion that dies without a word."""
+    script = (
+        "import asyncio, sys\n"
+        "from companion.reporter import Reporter\n"
+        "async def main():\n"
+        "    reporter = Reporter(sys.argv[1], uav_id='gone')\n"
+        "    reporter.online()\n"
+        "    while not reporter.connected:\n"
+        "        await asyncio.sleep(0.01)\n"
+        "    print('online', flush=True)\n"
+        "    await asyncio.sleep(60)\n"
+        "asyncio.run(main())\n"
+    )
+    async with EmbeddedBroker() as broker:
+        child = await asyncio.create_subprocess_exec(sys.executable, "-c", script, broker.url,
+                                                     stdout=asyncio.subprocess.PIPE)
+        try:
+            assert child.stdout is not None
+            assert (await asyncio.wait_for(child.stdout.readline(), 20)).strip() == b"online"
+            async with aiomqtt.Client(broker.address.host, broker.address.port, protocol=V311) as ground:
+                await ground.subscribe("fastorslow/uav/gone/status", qos=1)
+                retained = await asyncio.wait_for(anext(ground.messages), 5)
+                assert isinstance(retained.payload, bytes) and b'"online"' in retained.payload
+                child.kill()
+                will = await asyncio.wait_for(anext(ground.messages), 10)
+            assert isinstance(will.payload, bytes) and b'"offline"' in will.payload
+        finally:
+            if child.returncode is None:
+                child.kill()
+            await child.wait()
