@@ -2,12 +2,14 @@
 
 `{"format": "fast-or-slow/policy-table", "format_version": 1, "scenario": {...},
 "scenario_fingerprint": ..., "algorithm": ..., "objective": ..., "source_sha256": ...,
-"actions": [[...], ...]}` with `actions[g][e]` the speed level at global location `g`
-(= cell·L + location) with energy `e`, `0 ≤ e ≤ E` (entry `e = 0` unused, 0).
+"actions_sha256": ..., "actions": [[...], ...]}` with `actions[g][e]` the speed level at global
+location `g` (= cell·L + location) with energy `e`, `0 ≤ e ≤ E` (entry `e = 0` unused, 0).
+`actions_sha256` is the SHA-256 of the compact JSON of `actions` (`policies.table_policy` checks it).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -16,6 +18,11 @@ from policies.artifact import POLICY_FILE, PolicyArtifact
 
 TABLE_FORMAT = "fast-or-slow/policy-table"
 TABLE_FORMAT_VERSION = 1
+
+
+def actions_checksum(actions: list[list[int]]) -> str:
+    """SHA-256 of the compact JSON of the table (what `policies.table_policy` checks on loading)."""
+    return hashlib.sha256(json.dumps(actions, separators=(",", ":")).encode()).hexdigest()
 
 
 def table_document(artifact: PolicyArtifact) -> dict[str, Any]:
@@ -29,6 +36,7 @@ def table_document(artifact: PolicyArtifact) -> dict[str, Any]:
         "objective": artifact.objective,
         "source_sha256": artifact.manifest["files"][POLICY_FILE],
         "figures": artifact.manifest["figures"],
+        "actions_sha256": actions_checksum(artifact.actions.tolist()),
         "actions": artifact.actions.tolist(),
     }
 

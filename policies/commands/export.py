@@ -18,6 +18,8 @@ from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, loa
 
 EXPORT_FORMATS: dict[str, str] = {
     "table": "policies.table:write_table",
+    "torchscript": "policies.torch_export:write_torchscript",
+    "onnx": "policies.torch_export:write_onnx",
 }
 
 
