@@ -23,6 +23,7 @@ COMMANDS = (
     "policies.commands.evaluate",
     "policies.commands.train",
     "policies.commands.export",
+    "policies.commands.pretrain",
 )
 """Modules whose `register(subparsers)` adds a subcommand, in the order `--help` lists them."""
 

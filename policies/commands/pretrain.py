@@ -1,0 +1,81 @@
+"""`policies pretrain [--out DIR] [--only NAME ...]`: train the policies shipped in `policies/pretrained/`.
+
+Each entry is trained with D3QL from its fixed seed and budget, so the same command makes the same
+weights and tables again on any CPU (the manifest's `created` time aside).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from policies import pretrained
+from policies.artifact import write_artifact
+from policies.commands import CommandError, Subparsers, emit
+from policies.d3ql import D3QLConfig, Objective, train
+from policies.evaluation import exact_figures
+from policies.model import Model
+from policies.scenario import load
+from policies.solver import solve_average, solve_discounted
+
+
+@dataclass(frozen=True)
+class Pretrained:
+    scenario: str
+    objective: Objective
+    steps: int
+    seed: int = 0
+
+    @property
+    def name(self) -> str:
+        return pretrained.path(self.scenario, "d3ql", self.objective).name
+
+
+SHIPPED = (
+    Pretrained("paper", "average", 50_000),
+    Pretrained("paper", "discounted", 50_000),
+    Pretrained("tiny", "average", 20_000),
+    Pretrained("tiny", "discounted", 20_000),
+)
+"""What `policies/pretrained/` holds: the paper's budget (5·10^4 steps) on `paper`."""
+
+
+def register(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("pretrain", help="train the policies shipped in policies/pretrained/",
+                              description=__doc__)
+    p.add_argument("--out", type=Path, default=pretrained.PRETRAINED_DIR, metavar="DIR",
+                   help="where to write the artifact directories (default: the package's pretrained/)")
+    p.add_argument("--only", nargs="+", metavar="NAME", choices=[e.name for e in SHIPPED],
+                   help="train only these entries")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.out.parent.is_dir():
+        raise CommandError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    summary: dict[str, Any] = {}
+    for entry in SHIPPED:
+        if args.only and entry.name not in args.only:
+            continue
+        scenario = load(entry.scenario)
+        config = D3QLConfig(objective=entry.objective)
+        result = train(scenario, entry.steps, entry.seed, config)
+        hyperparameters: dict[str, Any] = config.to_dict()
+        hyperparameters["gamma"] = config.average_gamma if entry.objective == "average" else scenario.gamma
+        write_artifact(args.out / entry.name, scenario, result.actions, algorithm="d3ql",
+                       objective=entry.objective, hyperparameters=hyperparameters, steps=result.steps,
+                       seed=entry.seed, weights=dict(result.weights))
+        figures = exact_figures(scenario, result.actions)
+        model = Model(scenario)
+        if entry.objective == "average":
+            fraction = figures.gain / solve_average(model).gain
+        else:
+            best = exact_figures(scenario, solve_discounted(model).policy)
+            fraction = figures.value_start / best.value_start
+        summary[entry.name] = {"gain": figures.gain, "value_start": figures.value_start,
+                               "fraction_of_optimum": fraction, "seconds": result.seconds}
+    emit(summary, args.json)
+    return 0
