@@ -236,10 +236,13 @@ class MavsdkVehicle:
     async def set_velocity_ned(
         self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
     ) -> None:
-        await self._command(
-            "velocity setpoint",
-            self._offboard.set_velocity_ned(VelocityNedYaw(north_mps, east_mps, down_mps, yaw_deg)),
-        )
+        # The binding's call only queues a MAVLink message (no wait for an answer), so it is made here,
+        # on the loop, rather than through the asyncio wrapper's executor: a thread hop per setpoint
+        # costs CPU at 25-250 Hz and lets a busy pool delay the stream.
+        try:
+            self._offboard._plugin.set_velocity_ned(VelocityNedYaw(north_mps, east_mps, down_mps, yaw_deg))
+        except Exception as exc:
+            raise VehicleError(f"velocity setpoint failed: {exc}") from exc
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
         await self._command(
