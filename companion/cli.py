@@ -94,7 +94,7 @@ def _fly(args: argparse.Namespace) -> int:
         print(json.dumps(summary.to_dict()), flush=True)
     if summary.outcome == "pilot_takeover":
         return EXIT_TAKEOVER
-    if summary.outcome.startswith("vehicle_error") or summary.outcome == "telemetry_lost":
+    if summary.outcome.startswith("vehicle_error") or summary.outcome in ("telemetry_lost", "position_jump"):
         return EXIT_VEHICLE
     return EXIT_OK
 

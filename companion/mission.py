@@ -25,7 +25,7 @@ from companion.return_to_charge import TAKEOFF_HANDOVER_M, Do, Observation, Retu
 from companion.safety import Authority
 from companion.setpoint_stream import SetpointStream, StreamFigures
 from companion.speed_policy import SpeedPolicy
-from companion.state_mapping import FlightState, StateMapper, TelemetryFault
+from companion.state_mapping import FlightState, JumpGuard, StateMapper, TelemetryFault
 from companion.vehicle import FlightMode, Telemetry, Vehicle, VehicleError
 from policies.air import energy_units
 from policies.scenario import Scenario
@@ -121,6 +121,7 @@ class Mission:
         self.clock = AutopilotClock(config.time_scale)
         self.authority = Authority()
         self.mapper = StateMapper(config.scenario)
+        self.jump_guard = JumpGuard(config.scenario)
         self.guidance = Guidance(config.scenario)
         self.stream = SetpointStream(vehicle, self.clock, self.authority)
         self.result = FlightResult(outcome="running")
@@ -262,6 +263,12 @@ class Mission:
                 continue
             stateless = 0
             state = reading.state
+            if self.jump_guard.jumped or TelemetryFault.JUMP in reading.faults:
+                # A position that teleports cannot be flown on: the autopilot holds, the flight ends.
+                self._record(SlotRecord(k, k * slot_s, "no_state", faults=faults))
+                self.reporting.event("position_jump", {"slot": k, "along_m": round(state.along_m, 2)})
+                log.error("the position jumped faster than the vehicle can fly: handing it to HOLD")
+                return "position_jump"
             if faults:
                 self.reporting.event("telemetry_fault", {"slot": k, "faults": list(faults)})
             if state.energy == 0:
@@ -314,14 +321,14 @@ class Mission:
         self.stream.steer = lambda tt: self._along(plan, tt)
 
     def _along(self, plan: SlotPlan, t: Telemetry) -> Setpoint:
-        if not (math.isfinite(t.north_m) and math.isfinite(t.east_m)):
+        if not self.jump_guard.plausible(t):
             return self.guidance.hover(t.down_m)
         along = self.guidance.route.project(t.north_m, t.east_m, near_along_m=self._along_hint).along_m
         self._along_hint = along
         return self.guidance.along_route(plan, self.clock.now(), t.north_m, t.east_m, t.down_m, along)
 
     def _to_point(self, target: tuple[float, float], t: Telemetry) -> Setpoint:
-        if not (math.isfinite(t.north_m) and math.isfinite(t.east_m)):
+        if not self.jump_guard.plausible(t):
             return self.guidance.hover(t.down_m)
         return self.guidance.to_point(target[0], target[1], t.north_m, t.east_m, t.down_m)
 

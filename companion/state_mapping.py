@@ -67,6 +67,31 @@ def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, 
     return min(max(predicted, lowest), highest)
 
 
+class JumpGuard:
+    """Between slot readings: does each position follow from the last one at a speed the vehicle has?
+
+    Used on every setpoint, so that a position that teleports (a GPS glitch, a reset estimator) never
+    steers the vehicle: the setpoint is a hover instead, and the flight hands the vehicle to HOLD.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.max_speed = max(scenario.uav.speeds_mps)
+        self._last: tuple[float, float, float] | None = None  # time, north, east
+        self.jumped = False
+
+    def plausible(self, t: Telemetry) -> bool:
+        if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
+            return False
+        if self._last is not None:
+            t0, n0, e0 = self._last
+            reach = JUMP_SPEED_FACTOR * self.max_speed * max(t.autopilot_time_s - t0, 0.0) + JUMP_MARGIN_M
+            if math.hypot(t.north_m - n0, t.east_m - e0) > reach:
+                self.jumped = True
+                return False
+        self._last = (t.autopilot_time_s, t.north_m, t.east_m)
+        return True
+
+
 class StateMapper:
     """Keeps what the checks need from one reading to the next (last good position, predicted energy)."""
 

@@ -177,3 +177,25 @@ def stored_rows(store: Path) -> int:
         return 0
     with PacketStore(store) as packets:
         return packets.count()
+
+
+def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy)
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=6)
+    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
+    # The reported position jumps 30 m north for 5 s of world time; the vehicle itself does not move.
+    assert mock.control({"fault": "gps_glitch", "north_m": 30.0, "duration_s": 5.0})["ok"]
+    assert companion.wait(timeout=10) == 3
+    assert companion.summary()["outcome"] == "position_jump"
+    glitch_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "gps_glitch")
+    hold = [e for e in mock.events("mode") if e["to"] == "HOLD" and e["t"] > glitch_t]
+    assert hold and hold[0]["source"] == "command"
+    time.sleep(2.0)
+    # The true vehicle stayed on its route: it was never steered by the glitched position.
+    after = [r for r in mock.truth("slot") if r["t"] >= glitch_t]
+    assert after and max(r["cross_m"] for r in after) < 3.0
