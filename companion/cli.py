@@ -38,6 +38,8 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--policy", required=True, type=Path, metavar="ARTIFACT",
                    help="policy artifact directory, or a table from `policies export --format table`")
     p.add_argument("--mqtt", metavar="URL", help="broker for the IoT packets and the reports (mqtt://HOST:PORT)")
+    p.add_argument("--ground-mqtt", metavar="URL",
+                   help="ground broker the stored packets are forwarded to (fastorslow/uav/<id>/data)")
     p.add_argument("--uav-id", default="uav1", help="name under fastorslow/uav/ (default uav1)")
     p.add_argument("--take-over", action="store_true", help="take over a vehicle already flying")
     p.add_argument("--charges", type=int, metavar="N", help="end on the route after N charges")
@@ -78,17 +80,20 @@ def _fly(args: argparse.Namespace) -> int:
     try:
         scenario = load(args.scenario)
         policy = SpeedPolicy.load(args.policy, scenario)
-        if args.mqtt is not None:
-            from companion.broker_link import BrokerAddress
+        from companion.broker_link import BrokerAddress
 
-            BrokerAddress.parse(args.mqtt)
+        for url in (args.mqtt, args.ground_mqtt):
+            if url is not None:
+                BrokerAddress.parse(url)
+        if args.ground_mqtt is not None and args.mqtt is None:
+            raise BrokerUrlError("--ground-mqtt needs --mqtt (the packets are collected there first)")
     except (ScenarioError, PolicyLoadError, BrokerUrlError) as exc:
         print(f"companion: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
                           max_slots=args.slots, time_scale=args.time_scale, slot_log=args.slot_log)
     summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
-                              keep_collecting=args.keep_collecting))
+                              keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt))
     print(table(summary))
     if args.json:
         print(json.dumps(summary.to_dict()), flush=True)
@@ -101,13 +106,13 @@ def _fly(args: argparse.Namespace) -> int:
 
 async def fly(
     config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path,
-    keep_collecting: bool = False,
+    keep_collecting: bool = False, ground_mqtt: str | None = None,
 ) -> FlightSummary:
     """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
     from companion.iot_side import IotSide as Side
     from companion.safety import on_stop_signals
 
-    async with Side(mqtt, uav_id=uav_id, store=store) as iot:
+    async with Side(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt) as iot:
         mission = await fly_mission(config, connect, iot)
         if keep_collecting and iot.collector is not None and not mission.result.outcome.startswith("stopped"):
             stop = asyncio.Event()

@@ -10,6 +10,7 @@ import logging
 from pathlib import Path
 from types import TracebackType
 
+from companion.forwarder import Forwarder
 from companion.iot_collector import IotCollector
 from companion.packet_store import PacketStore
 from companion.reporter import Reporter
@@ -18,12 +19,15 @@ log = logging.getLogger(__name__)
 
 
 class IotSide:
-    def __init__(self, mqtt: str | None, *, uav_id: str, store: Path) -> None:
+    def __init__(self, mqtt: str | None, *, uav_id: str, store: Path, ground_mqtt: str | None = None) -> None:
         self.mqtt = mqtt
         self.reporter = Reporter(mqtt, uav_id=uav_id)
         self.store = PacketStore(store) if mqtt is not None else None
         self.collector = (IotCollector(self.store, mqtt, client_id=f"fastorslow-{uav_id}-iot")
                           if self.store is not None and mqtt is not None else None)
+        # Packets go on to a ground broker when one is named; they stay in the store either way.
+        self.forwarder = (Forwarder(self.store, ground_mqtt, uav_id=uav_id)
+                          if self.store is not None and ground_mqtt is not None else None)
 
     async def __aenter__(self) -> IotSide:
         self.reporter.online()
@@ -31,12 +35,16 @@ class IotSide:
             self.collector.start()
             if not await self.collector.wait_subscribed(5.0):
                 log.warning("IoT collector not subscribed yet (broker %s); the flight goes on", self.mqtt)
+        if self.forwarder is not None:
+            self.forwarder.start()
         return self
 
     async def __aexit__(self, kind: type[BaseException] | None, error: BaseException | None,
                         trace: TracebackType | None) -> None:
         if self.collector is not None:
             await self.collector.stop()
+        if self.forwarder is not None:
+            await self.forwarder.stop()
         if self.store is not None:
             self.store.close()
         await self.reporter.offline()

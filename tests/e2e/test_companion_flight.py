@@ -135,8 +135,10 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     mosquitto_factory: Callable[..., MosquittoBroker], tiny_policy: Path,
 ) -> None:
     broker = mosquitto_factory(persistence=True)  # keeps the companion's session across a restart
+    ground = mosquitto_factory()  # where the companion forwards what it stored
     port = free_udp_port()
-    companion = companion_factory(port, tiny_policy, mqtt=broker.url, extra=["--keep-collecting"])
+    companion = companion_factory(port, tiny_policy, mqtt=broker.url,
+                                  extra=["--keep-collecting", "--ground-mqtt", ground.url])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=5, mqtt=broker.url)
     wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
@@ -163,6 +165,8 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     store = companion.store
     wait_until(lambda: stored_rows(store) >= published["packets_published"], timeout=10,
                what="the store to hold every published packet")
+    wait_until(lambda: stored_rows(store, forwarded=True) >= published["packets_published"], timeout=10,
+               what="every stored packet to be forwarded to the ground broker")
     companion.terminate()
     assert companion.wait(timeout=10) == 4  # the flight ended in the autopilot's hands
     summary = companion.summary()
@@ -170,13 +174,13 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     assert stored_rows(store) == published["packets_published"]
 
 
-def stored_rows(store: Path) -> int:
+def stored_rows(store: Path, *, forwarded: bool = False) -> int:
     from companion.packet_store import PacketStore
 
     if not store.exists():
         return 0
     with PacketStore(store) as packets:
-        return packets.count()
+        return packets.count_forwarded() if forwarded else packets.count()
 
 
 def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
