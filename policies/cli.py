@@ -24,6 +24,7 @@ COMMANDS = (
     "policies.commands.train",
     "policies.commands.export",
     "policies.commands.pretrain",
+    "policies.commands.compare",
 )
 """Modules whose `register(subparsers)` adds a subcommand, in the order `--help` lists them."""
 
