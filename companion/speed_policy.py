@@ -1,15 +1,13 @@
 """The policy the companion flies: a table `actions[g, e]` of speed levels, numpy only.
 
 Loaded from a policy artifact directory (`policies.artifact`) or from a table export
-(`policies export ART --format table --out FILE.json`); either is refused when it was made for
-another scenario, with a message saying what differs.
+(`policies export ART --format table --out FILE.json`, read by `policies.table_policy`); either is
+refused when it was made for another scenario, with a message saying what differs.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,17 +17,6 @@ from policies.scenario import Scenario
 
 class PolicyLoadError(ValueError):
     """A policy file the companion cannot fly; the message names the file and what is wrong."""
-
-
-def _differences(mine: Any, theirs: Any, prefix: str = "") -> list[str]:
-    if isinstance(mine, dict) and isinstance(theirs, dict):
-        out: list[str] = []
-        for key in sorted(set(mine) | set(theirs)):
-            out += _differences(mine.get(key), theirs.get(key), f"{prefix}{key}." if prefix or key else key)
-        return out
-    if mine != theirs:
-        return [f"{prefix.rstrip('.')}: policy {theirs!r}, scenario {mine!r}"]
-    return []
 
 
 class SpeedPolicy:
@@ -59,13 +46,10 @@ class SpeedPolicy:
             except ArtifactError as exc:
                 raise PolicyLoadError(f"{p}: {exc}") from None
             return cls(np.asarray(artifact.actions), scenario, str(p))
+        from policies.table_policy import TableError, TablePolicy
+
         try:
-            document = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise PolicyLoadError(f"{p}: cannot read a policy table ({exc})") from None
-        if not isinstance(document, dict) or "actions" not in document or "scenario" not in document:
-            raise PolicyLoadError(f"{p}: not a policy table (expected keys 'scenario' and 'actions')")
-        differences = _differences(scenario.to_dict(), document["scenario"])
-        if differences:
-            raise PolicyLoadError(f"{p}: made for another scenario: {'; '.join(differences)}")
-        return cls(np.asarray(document["actions"], dtype=np.int64), scenario, str(p))
+            table = TablePolicy.load(p, scenario)
+        except TableError as exc:
+            raise PolicyLoadError(str(exc)) from None
+        return cls(np.asarray(table.actions), scenario, str(p))

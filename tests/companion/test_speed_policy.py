@@ -1,0 +1,52 @@
+"""The policy the companion flies: loaded from an artifact or a table export, refused for another world."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.speed_policy import PolicyLoadError, SpeedPolicy
+from policies.artifact import read_artifact, write_artifact
+from policies.baselines import fixed_speed
+from policies.scenario import load
+from policies.table import write_table
+
+TINY = load("tiny")
+
+
+@pytest.fixture
+def artifact(tmp_path: Path) -> Path:
+    actions = fixed_speed(TINY, 1)
+    actions[3, 5] = 0
+    return write_artifact(tmp_path / "tiny-fixed", TINY, actions, algorithm="fixed-speed",
+                          objective="average", hyperparameters={"level": 1}, steps=None, seed=None)
+
+
+def test_artifact_and_table_give_the_same_decisions(artifact: Path, tmp_path: Path) -> None:
+    table = write_table(read_artifact(artifact), tmp_path / "tiny.json")
+    for policy in (SpeedPolicy.load(artifact, TINY), SpeedPolicy.load(table, TINY)):
+        assert policy.speed_level(3, 5) == 0
+        assert policy.speed_level(3, 6) == 1
+        assert policy.speed_level(0, TINY.E) == 1
+
+
+def test_a_policy_for_another_world_is_refused_saying_what_differs(artifact: Path, tmp_path: Path) -> None:
+    with pytest.raises(PolicyLoadError, match=r"charging\.mean_slots"):
+        SpeedPolicy.load(artifact, TINY.with_charging_time(9.0))
+    table = write_table(read_artifact(artifact), tmp_path / "tiny.json")
+    with pytest.raises(PolicyLoadError, match=r"charging\.mean_slots"):
+        SpeedPolicy.load(table, TINY.with_charging_time(9.0))
+
+
+def test_a_damaged_table_is_refused(artifact: Path, tmp_path: Path) -> None:
+    table = write_table(read_artifact(artifact), tmp_path / "tiny.json")
+    document = json.loads(table.read_text())
+    document["actions"][0][1] = 0
+    table.write_text(json.dumps(document))
+    with pytest.raises(PolicyLoadError, match="checksum"):
+        SpeedPolicy.load(table, TINY)
+    with pytest.raises(PolicyLoadError, match="speed levels"):
+        SpeedPolicy(np.full((TINY.G, TINY.E + 1), 7), TINY)
