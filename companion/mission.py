@@ -159,6 +159,7 @@ class Mission:
             if flight in done:
                 exc = flight.exception()
                 if isinstance(exc, VehicleError):
+                    log.error("%s", exc)
                     self.result.outcome = f"vehicle_error: {exc}"
                 elif exc is not None:
                     raise exc

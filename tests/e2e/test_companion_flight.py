@@ -203,3 +203,35 @@ def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
     # The true vehicle stayed on its route: it was never steered by the glitched position.
     after = [r for r in mock.truth("slot") if r["t"] >= glitch_t]
     assert after and max(r["cross_m"] for r in after) < 3.0
+
+
+def test_taking_over_a_vehicle_already_flying(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    first_port, second_port = free_udp_port(), free_udp_port()
+    first = companion_factory(first_port, tiny_policy, extra=["--slots", "2"])
+    links = [f"udpout://127.0.0.1:{first_port}", f"udpout://127.0.0.1:{second_port}"]
+    mock = mock_autopilot_factory(connect=links, scenario="tiny", speedup=SPEEDUP, seed=7)
+    assert first.wait(timeout=30) == 0
+    assert mock.status()["mode"] == "HOLD"  # left flying, in the autopilot's hands
+    arms = len(mock.events("armed"))
+    # Without --take-over a companion refuses a vehicle that is already flying ...
+    refused = companion_factory(second_port, tiny_policy)
+    assert refused.wait(timeout=30) == 3
+    assert "already flying; pass --take-over" in refused.summary()["outcome"]
+    assert "already flying; pass --take-over" in refused.stderr()
+    # ... with it, it flies on from where the vehicle is, without taking off. (Hovering meanwhile
+    # has nearly emptied tiny's small battery: give it a full one, so that it flies the route.)
+    assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
+    here = mock.status()
+    second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "3"])
+    assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
+    assert len(second.route_slots()) == 3
+    tiny = load("tiny")
+    nearest = global_location(tiny, RouteGeometry.of(tiny).project(here["north"], here["east"]).along_m)
+    assert second.route_slots()[0]["global_location"] == nearest
+    assert len(mock.events("armed")) == arms
+    assert [e["event"] for e in mock.events() if e["event"] == "takeoff_detected"] == ["takeoff_detected"]
+    offboard = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
+    assert len(offboard) == 2
