@@ -5,7 +5,8 @@
 A world of factor f is `paper` with 4f cells (p repeated) and a battery of 120f units, so about
 5760·f² states. Each size is solved in a fresh subprocess so that its peak memory (max RSS) is its
 own; times are medians over the repeats (the first solve, which builds the model's arrays, is
-counted too). Goals (issue 2): paper under 1 s for both objectives; ~1M states under 60 s and 2 GB.
+counted too). It first times `exact_figures` (what learners call often) on paper.
+Goals (issue 2): paper under 1 s for both objectives; ~1M states under 60 s and 2 GB.
 """
 
 from __future__ import annotations
@@ -68,6 +69,14 @@ def main() -> None:
     if args.one is not None:
         print(json.dumps(measure(args.one, args.repeats)))
         return
+    paper = load("paper")
+    policy = solve_average(Model(paper)).policy
+    times = []
+    for _ in range(50):
+        start = time.perf_counter()
+        exact_figures(paper, policy)
+        times.append(time.perf_counter() - start)
+    print(f"exact_figures on paper: median {statistics.median(times) * 1e3:.2f} ms over 50 calls")
     print(f"{'states':>10} {'discounted s':>13} {'its':>4} {'average s':>10} {'its':>4} "
           f"{'max RSS MB':>11}  gain (avg)")
     for factor in args.factors:
