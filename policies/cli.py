@@ -25,6 +25,7 @@ COMMANDS = (
     "policies.commands.export",
     "policies.commands.pretrain",
     "policies.commands.compare",
+    "policies.commands.experiments",
 )
 """Modules whose `register(subparsers)` adds a subcommand, in the order `--help` lists them."""
 

@@ -1,0 +1,42 @@
+"""`policies experiments --out DIR [--scenario paper] [--seeds 3] [--steps 50000] [--z 5 10 ...]`.
+
+Reproduces the paper's Fig. 2, Fig. 3 and Fig. 4 (a, b, c) as PNG files and writes `report.md`
+with the paper's claims marked holds / does not hold (see `policies.experiments`). On `paper`
+with the defaults it trains 3 learners × 3 seeds × 6 values of z: about 20 minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from policies import experiments
+from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario
+
+
+def register(subparsers: Subparsers) -> None:
+    p = subparsers.add_parser("experiments", help="the paper's figures and claims, in one run",
+                              description=__doc__)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for PNGs and report.md")
+    p.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
+    p.add_argument("--seeds", type=int, default=3, help="seeds 0..K-1 per learner and z (default 3)")
+    p.add_argument("--steps", type=int, default=50_000, help="environment steps per run (default 50000)")
+    p.add_argument("--z", type=float, nargs="+", default=list(experiments.Z_VALUES),
+                   help="mean charging times (default 5 10 15 20 25 30; 10 gives Fig. 2 and 3)")
+    p.add_argument("--curve-every", type=int, default=1_000, metavar="STEPS",
+                   help="steps between points of the learning curves")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.seeds < 1 or args.steps < 1:
+        raise CommandError("--seeds and --steps must be positive")
+    results = experiments.run(args.out, scenario, seeds=range(args.seeds), steps=args.steps,
+                              z_values=args.z, curve_every=args.curve_every,
+                              log=lambda line: print(line, file=sys.stderr))
+    for claim in results["claims"]:
+        print(f"{claim['verdict']:>14}: {claim['claim']} — {claim['measured']}")
+    print(f"report: {args.out / 'report.md'}")
+    return 0
