@@ -32,6 +32,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
+from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
 SPEED = 5.0  # paper's speed level 0
@@ -63,7 +64,8 @@ async def reach_height(tel: TelemetryAsync, height_m: float) -> None:
             return
 
 
-async def one_run(speedup: float, steady_s: float, idle_s: float, workdir: Path) -> Run:
+async def one_run(speedup: float, steady_s: float, idle_s: float, workdir: Path,
+                  offboard_loss_s: float | None) -> Run:
     port = free_port()
     log = workdir / f"truth-{speedup:g}-{port}.jsonl"
     command = [sys.executable, "-m", "sitl_mock", "--scenario", "paper", "--speedup", str(speedup),
@@ -85,6 +87,8 @@ async def one_run(speedup: float, steady_s: float, idle_s: float, workdir: Path)
                 return Run(speedup, idle, float("nan"), False, "no autopilot")
             tel, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
             await action.set_takeoff_altitude(3.0)
+            if offboard_loss_s is not None:
+                await ParamAsync(system).set_param_float("COM_OF_LOSS_T", offboard_loss_s)
             await action.arm()
             await action.takeoff()
             try:
@@ -125,16 +129,19 @@ async def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--steady", type=float, default=6.0, help="wall seconds of steady offboard flight")
     ap.add_argument("--idle", type=float, default=3.0, help="wall seconds measured with no client")
+    ap.add_argument("--com-of-loss-t", type=float, metavar="S",
+                    help="set the mock's COM_OF_LOSS_T (world s) before flying; default: PX4's 1.0 s")
     args = ap.parse_args()
     speedups = [float(k) for k in args.speedups.split(",")]
     print(f"mock CPU, % of one core (median of {args.runs} runs; host has {psutil.cpu_count()} cores, "
-          f"load {os.getloadavg()[0]:.2f})")
+          f"load {os.getloadavg()[0]:.2f}); COM_OF_LOSS_T {args.com_of_loss_t or 1.0} s")
     print(f"{'speedup':>8} {'idle %':>8} {'offboard %':>11} {'passed':>7}  notes")
     best = None
     tmp = tempfile.mkdtemp(prefix="mock-cpu-")
     failures = 0
     for i, k in enumerate(speedups):
-        runs = [await one_run(k, args.steady, args.idle, Path(tmp)) for _ in range(args.runs)]
+        runs = [await one_run(k, args.steady, args.idle, Path(tmp), args.com_of_loss_t)
+                for _ in range(args.runs)]
         idle = statistics.median(r.idle_cpu for r in runs) * 100
         flying = statistics.median(r.flight_cpu for r in runs) * 100
         passed = sum(r.ok for r in runs)

@@ -7,7 +7,6 @@ the world, opens slots (IoT draws, the ground-truth record), and sends the strea
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 import random
@@ -40,8 +39,8 @@ log = logging.getLogger("sitl_mock")
 # The world advances in ticks of about TICK_WORLD_S, never faster than MAX_TICK_HZ on the wall.
 TICK_WORLD_S = 0.05
 MAX_TICK_HZ = 100.0
-# Longest world step taken at once (a stalled process must not teleport the vehicle).
-MAX_STEP_S = 1.0
+# Longest world step taken at once, in ticks (a stalled process must not teleport the vehicle).
+MAX_STEP_TICKS = 10
 REJECT_REPORT_EVERY_S = 2.0  # wall seconds between reports of rejected setpoints
 DEFAULT_OVER_ROUTE_M = 3.0
 
@@ -103,6 +102,8 @@ class Autopilot:
         self.slot = -1
         self.along = 0.0
         self.last_step = 0.0
+        self.tick_wall = min(max(TICK_WORLD_S / config.speedup, 1.0 / MAX_TICK_HZ), TICK_WORLD_S)
+        self.max_step = MAX_STEP_TICKS * self.tick_wall * config.speedup
         self.packets_drawn = 0
         self.packets_suppressed = 0
         self.slots_over_route = 0
@@ -130,7 +131,6 @@ class Autopilot:
         log.info("ready: scenario %s, speedup %g, links %s, mqtt %s, control port %s",
                  self.scenario.name, self.config.speedup, ", ".join(self.config.connect),
                  self.config.mqtt or "none", self.control_port)
-        tick_wall = min(max(TICK_WORLD_S / self.config.speedup, 1.0 / MAX_TICK_HZ), TICK_WORLD_S)
         try:
             while not self._stop.is_set():
                 try:
@@ -139,8 +139,7 @@ class Autopilot:
                     log.exception("error in the world step; continuing")
                 if self.config.duration_s is not None and self.clock.now() >= self.config.duration_s:
                     break
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(self._stop.wait(), timeout=tick_wall)
+                await asyncio.sleep(self.tick_wall)
         finally:
             for t in tasks:
                 t.cancel()
@@ -159,29 +158,40 @@ class Autopilot:
 
     def tick(self) -> None:
         now = self.clock.now()
-        dt = min(now - self.last_step, MAX_STEP_S)
-        self.last_step = now
         for fault in self.schedule.due(now):
             self.apply_fault(fault, now)
         down = self.faults.link_down(now)
         for link in self.links:
             link.down = down
         self.controller.battery_known = self.vehicle.battery_known()
-        if dt > 0:
-            self.controller.step(now, dt)
+        # Step the world up to each slot boundary in turn, so that every slot opens with the state
+        # at its exact start, however many slots one tick spans at a high speedup.
+        t = max(self.last_step, now - self.max_step)
+        slot_s = self.scenario.uav.slot_s
+        while True:
+            boundary = (self.slot + 1) * slot_s
+            end = min(boundary, now)
+            self.advance(t, end)
+            t = end
+            if boundary > now:
+                break
+            self.slot += 1
+            self.open_slot(self.slot, boundary)
+        self.last_step = now
+        wall = self.clock.wall()
+        for msg_id in self.streams.due(wall):
+            self.broadcast(msg_id)
+
+    def advance(self, start: float, end: float) -> None:
+        """The world from `start` to `end` (world s): flight, battery, station."""
+        if end > start:
+            self.controller.step(end, end - start)
         m = self.controller.motion
-        swapped = self.station.step(now, m.north, m.east, m.on_ground, self.controller.armed,
+        swapped = self.station.step(end, m.north, m.east, m.on_ground, self.controller.armed,
                                     self.battery.fraction >= 1.0)
         if swapped is not None:
             self.battery.swap()
             self._event("battery_swapped", f"Battery swapped after {swapped} slots", {"slots": swapped})
-        slot = math.floor(now / self.scenario.uav.slot_s)
-        if slot > self.slot:
-            self.slot = slot
-            self.open_slot(slot, now)
-        wall = self.clock.wall()
-        for msg_id in self.streams.due(wall):
-            self.broadcast(msg_id)
 
     # ------------------------------------------------------------------ slots and IoT
     def open_slot(self, slot: int, now: float) -> None:

@@ -161,7 +161,8 @@ class FlightController:
 
     # ------------------------------------------------------------------ the control step
     def step(self, now: float, dt: float) -> None:
-        if self.mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
+        # Disarmed, there is nothing to fail safe from.
+        if self.mode is FlightMode.OFFBOARD and self.armed and not self.setpoint_fresh(now):
             action = int(self.params["COM_OBL_RC_ACT"])
             age = now - self.setpoint_time
             self.on_event("offboard_lost", f"Failsafe: offboard control lost (no setpoint for {age:.1f} s)",

@@ -14,6 +14,7 @@ GRAVITY = 9.81
 VELOCITY_TIME_CONSTANT_S = 0.3
 VERTICAL_ACCEL_MPS2 = 3.0
 SUBSTEP_S = 0.02
+MAX_SUBSTEPS = 20
 # Stationary on the ground: below this height (m) and vertical speed (m/s).
 GROUND_HEIGHT_M = 0.05
 
@@ -84,8 +85,11 @@ def step(motion: Motion, dt: float, target: tuple[float, float, float], limits: 
         motion.vn = motion.ve = motion.vd = motion.an = motion.ae = 0.0
         return
     remaining = dt
+    # At high speedups a step is long: at most MAX_SUBSTEPS substeps (the no-overshoot clamps
+    # below keep the integration stable at any substep).
+    substep = max(SUBSTEP_S, dt / MAX_SUBSTEPS)
     while remaining > 1e-9:
-        h = min(SUBSTEP_S, remaining)
+        h = min(substep, remaining)
         remaining -= h
         an = (tn - motion.vn) / VELOCITY_TIME_CONSTANT_S
         ae = (te - motion.ve) / VELOCITY_TIME_CONSTANT_S
