@@ -156,36 +156,46 @@ def fly_once(scenario_name: str, policy: Path, speedup: float, slots: int, work:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer and shorter runs")
+    parser.add_argument("--only", choices=["decisions", "flying"], help="one part only")
     args = parser.parse_args()
     runs = 2 if args.quick else 5
+    if args.only != "flying":
+        print_decisions(runs, args.quick)
+    if args.only != "decisions":
+        print_flying(args.quick)
+    return 0
+
+
+def print_decisions(runs: int, quick: bool) -> None:
     print("## Decision latency (µs, median / p99 over all calls)")
     for scenario_name in ("tiny", "paper"):
-        figures = bench_decisions(load(scenario_name), runs, 20_000 if args.quick else 100_000)
+        figures = bench_decisions(load(scenario_name), runs, 20_000 if quick else 100_000)
         for what, (median, p99) in figures.items():
-            print(f"{scenario_name:6} {what:28} median {median:8.2f}   p99 {p99:8.2f}")
+            print(f"{scenario_name:6} {what:28} median {median:8.2f}   p99 {p99:8.2f}", flush=True)
 
+
+def print_flying(quick: bool) -> None:
     print("\n## Flying (the companion process; mock and companion as processes)")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        plans = [("tiny", 1.0, 20 if args.quick else 40), ("paper", 10.0, 100 if args.quick else 200)]
+        plans = [("tiny", 1.0, 20 if quick else 40), ("paper", 10.0, 100 if quick else 200)]
         for scenario_name, speedup, slots in plans:
             scenario = load(scenario_name)
             policy = write_artifact(work / f"{scenario_name}-policy", scenario,
                                     solve_average(Model(scenario)).policy, algorithm="exact-average",
                                     objective="average", hyperparameters={}, steps=None, seed=None)
-            repeats = 2 if args.quick else 3
+            repeats = 2 if quick else 3
             results = [fly_once(scenario_name, policy, speedup, slots, work) for _ in range(repeats)]
             for r in results:
                 print(f"{scenario_name:6} speedup {r.speedup:4g}  slots {r.slots:4d}"
                       f"  setpoints {r.setpoint_hz:6.1f} Hz"
                       f"  max gap {r.max_gap_ms:6.1f} ms  jitter {r.jitter_ms:5.2f} ms"
-                      f"  CPU {r.cpu_percent:5.1f} % of a core  RSS {r.rss_mb:6.1f} MB")
+                      f"  CPU {r.cpu_percent:5.1f} % of a core  RSS {r.rss_mb:6.1f} MB", flush=True)
             print(f"{scenario_name:6} speedup {speedup:4g}  median: setpoints "
                   f"{statistics.median(r.setpoint_hz for r in results):.1f} Hz, max gap "
                   f"{max(r.max_gap_ms for r in results):.1f} ms, CPU "
                   f"{statistics.median(r.cpu_percent for r in results):.1f} %, RSS "
-                  f"{statistics.median(r.rss_mb for r in results):.0f} MB")
-    return 0
+                  f"{statistics.median(r.rss_mb for r in results):.0f} MB", flush=True)
 
 
 if __name__ == "__main__":
