@@ -235,3 +235,44 @@ def test_taking_over_a_vehicle_already_flying(
     assert [e["event"] for e in mock.events() if e["event"] == "takeoff_detected"] == ["takeoff_detected"]
     offboard = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
     assert len(offboard) == 2
+
+
+def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    mosquitto: MosquittoBroker, tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--uav-id", "sig1"])
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=8)
+    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
+    assert retained_status(mosquitto.url, "sig1")["state"] == "online"
+    companion.terminate()
+    assert companion.wait(timeout=10) == 0
+    assert companion.summary()["outcome"] == "stopped:SIGTERM"
+    last_mode = mock.events("mode")[-1]
+    assert (last_mode["from"], last_mode["to"], last_mode["source"]) == ("OFFBOARD", "HOLD", "command")
+    assert mock.status()["mode"] == "HOLD"
+    assert retained_status(mosquitto.url, "sig1")["state"] == "offline"
+
+
+def retained_status(url: str, uav_id: str) -> dict[str, Any]:
+    """The retained status a ground station would read on connecting."""
+    import asyncio
+    import json
+
+    import aiomqtt
+
+    from companion.broker_link import BrokerAddress
+
+    address = BrokerAddress.parse(url)
+
+    async def read() -> dict[str, Any]:
+        async with aiomqtt.Client(address.host, address.port, identifier=f"ground-{uav_id}") as client:
+            await client.subscribe(f"fastorslow/uav/{uav_id}/status", qos=1)
+            async for message in client.messages:
+                document: dict[str, Any] = json.loads(bytes(message.payload))  # type: ignore[arg-type]
+                return document
+        raise AssertionError("no status")
+
+    return asyncio.run(asyncio.wait_for(read(), 5.0))
