@@ -1,0 +1,40 @@
+"""The shipped policies: load against their world, their networks give their tables, and they are remade."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from policies import d3ql, pretrained
+from policies.artifact import read_artifact
+from policies.commands.pretrain import SHIPPED
+from policies.model import Model
+from policies.scenario import load
+from policies.solver import solve_average
+
+
+@pytest.mark.parametrize("entry", SHIPPED, ids=lambda e: e.name)
+def test_shipped_policy_loads_and_its_network_gives_its_table(entry):
+    scenario = load(entry.scenario)
+    artifact = read_artifact(pretrained.path(entry.scenario, "d3ql", entry.objective), scenario)
+    assert (artifact.algorithm, artifact.objective) == ("d3ql", entry.objective)
+    assert artifact.manifest["steps"] >= entry.steps
+    network = d3ql.network_from_weights(artifact.weights, scenario.A)
+    assert np.array_equal(d3ql.greedy_actions(network, scenario), artifact.actions)
+
+
+def test_shipped_average_policy_on_paper_is_near_the_optimal_gain():
+    scenario = load("paper")
+    artifact = read_artifact(pretrained.path("paper"), scenario)
+    assert artifact.manifest["figures"]["gain"] >= 0.995 * solve_average(Model(scenario)).gain
+
+
+def test_shipped_tiny_policy_is_remade_bit_for_bit():
+    entry = next(e for e in SHIPPED if e.scenario == "tiny" and e.objective == "discounted")
+    scenario = load("tiny")
+    artifact = read_artifact(pretrained.path("tiny", "d3ql", "discounted"), scenario)
+    config = d3ql.D3QLConfig(objective="discounted")
+    assert artifact.manifest["hyperparameters"]["learning_rate"] == config.learning_rate
+    again = d3ql.train(scenario, entry.steps, artifact.manifest["seed"], config)
+    assert np.array_equal(again.actions, artifact.actions)
+    assert all(np.array_equal(again.weights[k], artifact.weights[k]) for k in artifact.weights)
