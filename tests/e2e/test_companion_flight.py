@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from collections.abc import Callable
@@ -14,36 +13,19 @@ from companion_process import CompanionProcess, wait_until
 from mock_autopilot import MockAutopilot, free_udp_port
 from mqtt_broker import MosquittoBroker
 
-from policies.air import RouteGeometry, energy_units, global_location
-from policies.scenario import Scenario, load
+from policies.air import RouteGeometry, global_location
+from policies.scenario import load
 
 pytestmark = pytest.mark.e2e
 
 SPEEDUP = 5.0
 
 
-def flown_at_slot_starts(scenario: Scenario, records: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
-    """The mock's state at each slot's exact start, k·slot_s, from its truth log.
-
-    The mock writes a slot's record at its first tick after the start (tens of milliseconds of world
-    time later under a speedup, while the UAV moves and the battery drains): interpolate back between
-    the slot's record and the one before. Along-track distance wraps with the closed route.
-    """
-    length = scenario.route.length_m
-    out: dict[int, dict[str, Any]] = {}
-    for before, record in itertools.pairwise(records):
-        start = record["slot"] * scenario.uav.slot_s
-        if record["slot"] != before["slot"] + 1 or record["t"] <= before["t"]:
-            continue
-        late = (record["t"] - start) / (record["t"] - before["t"])
-        moved = (record["along_m"] - before["along_m"] + length / 2) % length - length / 2
-        along = (record["along_m"] - late * moved) % length
-        battery = record["battery"] - late * (record["battery"] - before["battery"])
-        g = global_location(scenario, along)
-        out[record["slot"]] = {**record, "along_m": along, "battery": battery, "g": g,
-                               "cell": g // scenario.L, "location": g % scenario.L,
-                               "energy_units": energy_units(scenario, battery)}
-    return out
+def by_slot(records: list[dict[str, Any]], slot_s: float) -> dict[int, dict[str, Any]]:
+    """The mock's slot records by slot number; each holds the state at exactly k · slot_s."""
+    for record in records:
+        assert record["t"] == pytest.approx(record["slot"] * slot_s, abs=1e-3)
+    return {record["slot"]: record for record in records}
 
 
 def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
@@ -62,7 +44,7 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     assert len(mock.events("battery_swapped")) == 2
 
     seen = companion.slots()
-    truth = flown_at_slot_starts(load("tiny"), mock.truth("slot"))
+    truth = by_slot(mock.truth("slot"), load("tiny").uav.slot_s)
     route = [r for r in seen if r["kind"] == "route"]
     assert len(route) >= 6
     # Every slot the companion decided in: the mock flew it at the same place and energy.
