@@ -69,7 +69,7 @@ class D3QLConfig:
 
     objective: Objective = "discounted"
     """'discounted' (the paper: the scenario's `learning.gamma`) or 'average' (long-run gain)."""
-    n_envs: int = 8
+    n_envs: int = 16
     """Environments stepped together; each slot of each one is one environment step."""
     hidden: int = 128
     """Width of each of the two hidden layers of the shared trunk."""
@@ -100,7 +100,7 @@ class D3QLConfig:
     average_gamma: float = 0.99
     """Average objective only: the discount standing in for the long-run average (see module doc)."""
     grad_clip: float = 10.0
-    """Maximum gradient norm per step."""
+    """Maximum gradient norm per step (0: no clipping)."""
     torch_threads: int = 1
     """CPU threads for torch; one is fastest for a network this small."""
 
@@ -404,7 +404,8 @@ def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: 
     loss = (td**2).mean()
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
+    if cfg.grad_clip > 0:
+        nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
     optimizer.step()
     return float(td.detach().mean())
 

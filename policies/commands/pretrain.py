@@ -1,7 +1,9 @@
 """`policies pretrain [--out DIR] [--only NAME ...]`: train the policies shipped in `policies/pretrained/`.
 
-Each entry is trained with D3QL from its fixed seed and budget, so the same command makes the same
-weights and tables again on any CPU (the manifest's `created` time aside).
+Each entry is trained with D3QL from a few fixed seeds and its budget, and the run whose greedy
+policy is best by the exact figure of its objective (gain, or discounted value at the start
+state) is shipped; the manifest's `seed` is that run's, and `hyperparameters.selection` says so.
+The same command makes the same weights and tables again on any CPU (`created` aside).
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ class Pretrained:
     scenario: str
     objective: Objective
     steps: int
-    seed: int = 0
+    seeds: tuple[int, ...] = (0, 1, 2)
+    n_envs: int = D3QLConfig.n_envs
+    """Environments stepped together (tiny wants more gradient steps per slot: fewer environments)."""
 
     @property
     def name(self) -> str:
@@ -36,8 +40,8 @@ class Pretrained:
 SHIPPED = (
     Pretrained("paper", "average", 50_000),
     Pretrained("paper", "discounted", 50_000),
-    Pretrained("tiny", "average", 20_000),
-    Pretrained("tiny", "discounted", 20_000),
+    Pretrained("tiny", "average", 20_000, n_envs=8),
+    Pretrained("tiny", "discounted", 20_000, n_envs=8),
 )
 """What `policies/pretrained/` holds: the paper's budget (5·10^4 steps) on `paper`."""
 
@@ -61,21 +65,26 @@ def run(args: argparse.Namespace) -> int:
         if args.only and entry.name not in args.only:
             continue
         scenario = load(entry.scenario)
-        config = D3QLConfig(objective=entry.objective)
-        result = train(scenario, entry.steps, entry.seed, config)
+        config = D3QLConfig(objective=entry.objective, n_envs=entry.n_envs)
+        model = Model(scenario)
+        figure = "gain" if entry.objective == "average" else "value_start"
+        if entry.objective == "average":
+            best = solve_average(model).gain
+        else:
+            best = exact_figures(scenario, solve_discounted(model).policy).value_start
+        runs = [train(scenario, entry.steps, seed, config) for seed in entry.seeds]
+        scores = [getattr(exact_figures(scenario, r.actions), figure) / best for r in runs]
+        pick = max(range(len(runs)), key=lambda k: scores[k])
+        result = runs[pick]
         hyperparameters: dict[str, Any] = config.to_dict()
         hyperparameters["gamma"] = config.average_gamma if entry.objective == "average" else scenario.gamma
+        hyperparameters["selection"] = f"best of seeds {list(entry.seeds)} by exact {figure}"
         write_artifact(args.out / entry.name, scenario, result.actions, algorithm="d3ql",
                        objective=entry.objective, hyperparameters=hyperparameters, steps=result.steps,
-                       seed=entry.seed, weights=dict(result.weights))
+                       seed=entry.seeds[pick], weights=dict(result.weights))
         figures = exact_figures(scenario, result.actions)
-        model = Model(scenario)
-        if entry.objective == "average":
-            fraction = figures.gain / solve_average(model).gain
-        else:
-            best = exact_figures(scenario, solve_discounted(model).policy)
-            fraction = figures.value_start / best.value_start
-        summary[entry.name] = {"gain": figures.gain, "value_start": figures.value_start,
-                               "fraction_of_optimum": fraction, "seconds": result.seconds}
+        summary[entry.name] = {"seed": entry.seeds[pick], "gain": figures.gain,
+                               "value_start": figures.value_start, "fraction_of_optimum": scores[pick],
+                               "fractions_of_all_seeds": ", ".join(f"{x:.4f}" for x in scores)}
     emit(summary, args.json)
     return 0

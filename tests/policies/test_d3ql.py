@@ -99,7 +99,9 @@ def test_short_run_on_tiny_reaches_the_discounted_optimum(tiny, seed):
     model = Model(tiny)
     best = solve_discounted(model)
     q = model.flying_reward[:, None, :] + tiny.gamma * best.values[model.flying_next]
-    result = d3ql.train(tiny, 20_000, seed)
+    # Eight environments (one gradient step per 8 slots): tiny's few states want more updates per
+    # slot than the default 16 give in a run this short.
+    result = d3ql.train(tiny, 20_000, seed, d3ql.D3QLConfig(n_envs=8))
     # 13 of tiny's 96 decision states are near-ties, the two levels within 0.05 (1% of Ω) of each
     # other; the next smallest gap is 0.12. Telling near-ties apart through the packet noise would
     # take far more slots than a test should fly, so they are left out; every other state counts.
@@ -115,7 +117,7 @@ def test_short_average_run_beats_the_discounted_optimum(tiny):
     best = solve_average(model)
     paper_objective = exact_figures(world, solve_discounted(model).policy).gain
     assert paper_objective < best.gain * 0.995
-    result = d3ql.train(world, 20_000, 0, d3ql.D3QLConfig(objective="average"))
+    result = d3ql.train(world, 20_000, 0, d3ql.D3QLConfig(objective="average", n_envs=8))
     assert exact_figures(world, result.actions).gain == pytest.approx(best.gain, rel=1e-9)
 
 

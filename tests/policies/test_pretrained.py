@@ -33,7 +33,7 @@ def test_shipped_tiny_policy_is_remade_bit_for_bit():
     entry = next(e for e in SHIPPED if e.scenario == "tiny" and e.objective == "discounted")
     scenario = load("tiny")
     artifact = read_artifact(pretrained.path("tiny", "d3ql", "discounted"), scenario)
-    config = d3ql.D3QLConfig(objective="discounted")
+    config = d3ql.D3QLConfig(objective="discounted", n_envs=entry.n_envs)
     assert artifact.manifest["hyperparameters"]["learning_rate"] == config.learning_rate
     again = d3ql.train(scenario, entry.steps, artifact.manifest["seed"], config)
     assert np.array_equal(again.actions, artifact.actions)
