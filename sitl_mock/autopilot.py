@@ -10,7 +10,7 @@ import asyncio
 import logging
 import math
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from policies.scenario import Scenario
 from sitl_mock.battery import Battery
 from sitl_mock.clock import WorldClock
 from sitl_mock.commands import ACCEPTED, execute
+from sitl_mock.control import open_control_channel
 from sitl_mock.faults import Fault, FaultEffects, FaultSchedule
 from sitl_mock.flight import FlightController
 from sitl_mock.geodesy import Origin
@@ -65,7 +66,6 @@ class MockConfig:
     start: str = "station"
     """Where the vehicle boots (on the ground): "station" or "route" (the first route corner)."""
     battery_capacity_mah: float = 5000.0
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 class Autopilot:
@@ -120,7 +120,6 @@ class Autopilot:
         tasks = [asyncio.create_task(self.publisher.run(), name="iot-publisher")]
         control = None
         if self.config.control_port is not None:
-            from sitl_mock.control import open_control_channel
             control = await open_control_channel(self, self.config.control_port)
         self.truth.write({"kind": "start", "schema": SCHEMA, "t": 0.0, "scenario": self.scenario.name,
                           "fingerprint": self.scenario.fingerprint(), "speedup": self.config.speedup,

@@ -259,11 +259,10 @@ class FlightController:
         if sp.position is None:
             assert sp.velocity is not None
             return Target(sp.velocity, sp.yaw)
-        t = self._towards(sp.position, self.params["MPC_XY_VEL_MAX"])
+        vn, ve, vd = self._towards(sp.position, self.params["MPC_XY_VEL_MAX"]).velocity
         if sp.velocity is not None:  # feed-forward
-            t = Target(tuple(a + b for a, b in zip(t.velocity, sp.velocity, strict=True)),  # type: ignore[arg-type]
-                       t.yaw)
-        return Target(t.velocity, sp.yaw)
+            vn, ve, vd = vn + sp.velocity[0], ve + sp.velocity[1], vd + sp.velocity[2]
+        return Target((vn, ve, vd), sp.yaw)
 
     def _towards(self, point: tuple[float, float, float], cruise: float) -> Target:
         """Velocity that reaches `point` without overshoot: P control, capped by the braking distance."""

@@ -5,11 +5,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import pytest
 from conftest import GroundStation
 from mock_autopilot import MockAutopilot
 from pymavlink import mavutil
 from test_ground_station import OFFBOARD, start_mock, take_off
 
+pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink
 
 

@@ -16,6 +16,7 @@ from test_ground_station import AUTO, HOLD, POSCTL, start_mock, take_off
 
 from policies.scenario import load
 
+pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink
 TINY = load("tiny")
 SPEEDUP = 4.0

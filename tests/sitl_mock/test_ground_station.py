@@ -14,6 +14,7 @@ from pymavlink import mavutil
 
 from policies.scenario import load
 
+pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink
 SPEEDUP = 4.0
 TINY = load("tiny")

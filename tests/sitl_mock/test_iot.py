@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 import paho.mqtt.client as paho
+import pytest
 from conftest import GroundStation
 from mock_autopilot import MockAutopilot, free_udp_port
 from mqtt_broker import MosquittoBroker
@@ -17,6 +18,7 @@ from test_ground_station import OFFBOARD, start_mock, take_off
 
 from policies.scenario import load
 
+pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink
 PAPER = load("paper")
 # On the route's third leg, (60, 60) → (0, 60): along-track 150 m, cell 2 (the dense one).

@@ -16,6 +16,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryA
 from policies.air import battery_fraction_per_unit
 from policies.scenario import load
 
+pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 SPEEDUP = 5.0
 T = TypeVar("T")
 PAPER = load("paper")
