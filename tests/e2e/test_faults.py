@@ -1,8 +1,7 @@
-"""The companion flying the mock autopilot through real sockets, checked against the mock's ground truth."""
+"""Faults while the companion flies the mock: a pilot, a link drop, a broker outage, a GPS glitch, SIGTERM."""
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -13,74 +12,9 @@ from companion_process import CompanionProcess, wait_until
 from mock_autopilot import MockAutopilot, free_udp_port
 from mqtt_broker import MosquittoBroker
 
-from policies.air import RouteGeometry, global_location
-from policies.scenario import load
-
 pytestmark = pytest.mark.e2e
 
 SPEEDUP = 5.0
-
-
-def by_slot(records: list[dict[str, Any]], slot_s: float) -> dict[int, dict[str, Any]]:
-    """The mock's slot records by slot number; each holds the state at exactly k · slot_s."""
-    for record in records:
-        assert record["t"] == pytest.approx(record["slot"] * slot_s, abs=1e-3)
-    return {record["slot"]: record for record in records}
-
-
-def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    mosquitto: MosquittoBroker, tiny_policy: Path,
-) -> None:
-    port = free_udp_port()
-    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--charges", "2"])
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=3, mqtt=mosquitto.url)
-    assert companion.wait(timeout=50) == 0, companion.stderr()[-3000:]
-    at_end = mock.status()  # the companion ends on the route, where it came back to after charge 2
-    summary = companion.summary()
-    assert summary["outcome"] == "done"
-    assert summary["charges"] == 2
-    assert len(mock.events("battery_swapped")) == 2
-
-    seen = companion.slots()
-    truth = by_slot(mock.truth("slot"), load("tiny").uav.slot_s)
-    route = [r for r in seen if r["kind"] == "route"]
-    assert len(route) >= 6
-    # Every slot the companion decided in: the mock flew it at the same place and energy.
-    for record in route:
-        flown = truth[record["slot"]]
-        assert (record["global_location"], record["cell"], record["location"], record["energy"]) == (
-            flown["g"], flown["cell"], flown["location"], flown["energy_units"]), (record, flown)
-        assert flown["mode"] == "OFFBOARD" and flown["over_route"]
-
-    # Each charge: left at g with energy 0, came back to g, full again.
-    depleted = [i for i, r in enumerate(seen) if r["kind"] == "depleted"]
-    assert len(depleted) == 2
-    tiny = load("tiny")
-    for i in depleted:
-        left = seen[i]
-        assert truth[left["slot"]]["energy_units"] == 0
-        if i == depleted[-1]:
-            # The flight ended on coming back: over the centre of the location it left, at altitude.
-            centre = RouteGeometry.of(tiny).point_at((left["global_location"] + 0.5) * 5.0)
-            assert math.dist(centre, (at_end["north"], at_end["east"])) < 1.5
-            assert abs(-at_end["down"] - tiny.flight.altitude_m) < 1.5
-            assert at_end["mode"] == "HOLD"
-            assert all(r["kind"] == "away" for r in seen[i + 1:])
-            continue
-        back = next(r for r in seen[i + 1:] if r["kind"] != "away")
-        assert back["kind"] == "route"
-        assert back["global_location"] == left["global_location"]
-        assert truth[back["slot"]]["g"] == left["global_location"]
-        assert truth[back["slot"]]["over_route"]
-        assert all(r["kind"] == "away" for r in seen[i + 1:seen.index(back)])
-        # Between leaving and coming back the mock swapped the battery at the station.
-        swaps = [e for e in mock.events("battery_swapped") if left["slot"] <= e["t"] <= back["slot"]]
-        assert len(swaps) == 1
-    # The slots are consecutive: nothing skipped, nothing counted twice.
-    slots = [r["slot"] for r in seen]
-    assert slots == list(range(slots[0], slots[0] + len(slots)))
 
 
 def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
@@ -110,7 +44,6 @@ def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
     last_decided = companion.route_slots()[-1]["autopilot_time_s"]
     takeover_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "pilot_takeover")
     assert last_decided <= takeover_t + 1.0
-
 
 def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
@@ -155,7 +88,6 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     assert summary["packets_stored"] == published["packets_published"]
     assert stored_rows(store) == published["packets_published"]
 
-
 def stored_rows(store: Path, *, forwarded: bool = False) -> int:
     from companion.packet_store import PacketStore
 
@@ -163,7 +95,6 @@ def stored_rows(store: Path, *, forwarded: bool = False) -> int:
         return 0
     with PacketStore(store) as packets:
         return packets.count_forwarded() if forwarded else packets.count()
-
 
 def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
@@ -186,39 +117,6 @@ def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
     after = [r for r in mock.truth("slot") if r["t"] >= glitch_t]
     assert after and max(r["cross_m"] for r in after) < 3.0
 
-
-def test_taking_over_a_vehicle_already_flying(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    first_port, second_port = free_udp_port(), free_udp_port()
-    first = companion_factory(first_port, tiny_policy, extra=["--slots", "2"])
-    links = [f"udpout://127.0.0.1:{first_port}", f"udpout://127.0.0.1:{second_port}"]
-    mock = mock_autopilot_factory(connect=links, scenario="tiny", speedup=SPEEDUP, seed=7)
-    assert first.wait(timeout=30) == 0
-    assert mock.status()["mode"] == "HOLD"  # left flying, in the autopilot's hands
-    arms = len(mock.events("armed"))
-    # Without --take-over a companion refuses a vehicle that is already flying ...
-    refused = companion_factory(second_port, tiny_policy)
-    assert refused.wait(timeout=30) == 3
-    assert "already flying; pass --take-over" in refused.summary()["outcome"]
-    assert "already flying; pass --take-over" in refused.stderr()
-    # ... with it, it flies on from where the vehicle is, without taking off. (Hovering meanwhile
-    # has nearly emptied tiny's small battery: give it a full one, so that it flies the route.)
-    assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
-    here = mock.status()
-    second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "3"])
-    assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
-    assert len(second.route_slots()) == 3
-    tiny = load("tiny")
-    nearest = global_location(tiny, RouteGeometry.of(tiny).project(here["north"], here["east"]).along_m)
-    assert second.route_slots()[0]["global_location"] == nearest
-    assert len(mock.events("armed")) == arms
-    assert [e["event"] for e in mock.events() if e["event"] == "takeoff_detected"] == ["takeoff_detected"]
-    offboard = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
-    assert len(offboard) == 2
-
-
 def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     mosquitto: MosquittoBroker, tiny_policy: Path,
@@ -236,7 +134,6 @@ def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
     assert (last_mode["from"], last_mode["to"], last_mode["source"]) == ("OFFBOARD", "HOLD", "command")
     assert mock.status()["mode"] == "HOLD"
     assert retained_status(mosquitto.url, "sig1")["state"] == "offline"
-
 
 def retained_status(url: str, uav_id: str) -> dict[str, Any]:
     """The retained status a ground station would read on connecting."""

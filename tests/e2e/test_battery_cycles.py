@@ -1,0 +1,112 @@
+"""The companion flying the mock autopilot through real sockets, checked against the mock's ground truth."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from companion_process import CompanionProcess
+from mock_autopilot import MockAutopilot, free_udp_port
+from mqtt_broker import MosquittoBroker
+
+from policies.air import RouteGeometry, global_location
+from policies.scenario import load
+
+pytestmark = pytest.mark.e2e
+
+SPEEDUP = 5.0
+
+
+def by_slot(records: list[dict[str, Any]], slot_s: float) -> dict[int, dict[str, Any]]:
+    """The mock's slot records by slot number; each holds the state at exactly k · slot_s."""
+    for record in records:
+        assert record["t"] == pytest.approx(record["slot"] * slot_s, abs=1e-3)
+    return {record["slot"]: record for record in records}
+
+def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    mosquitto: MosquittoBroker, tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--charges", "2"])
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=3, mqtt=mosquitto.url)
+    assert companion.wait(timeout=50) == 0, companion.stderr()[-3000:]
+    at_end = mock.status()  # the companion ends on the route, where it came back to after charge 2
+    summary = companion.summary()
+    assert summary["outcome"] == "done"
+    assert summary["charges"] == 2
+    assert len(mock.events("battery_swapped")) == 2
+
+    seen = companion.slots()
+    truth = by_slot(mock.truth("slot"), load("tiny").uav.slot_s)
+    route = [r for r in seen if r["kind"] == "route"]
+    assert len(route) >= 6
+    # Every slot the companion decided in: the mock flew it at the same place and energy.
+    for record in route:
+        flown = truth[record["slot"]]
+        assert (record["global_location"], record["cell"], record["location"], record["energy"]) == (
+            flown["g"], flown["cell"], flown["location"], flown["energy_units"]), (record, flown)
+        assert flown["mode"] == "OFFBOARD" and flown["over_route"]
+
+    # Each charge: left at g with energy 0, came back to g, full again.
+    depleted = [i for i, r in enumerate(seen) if r["kind"] == "depleted"]
+    assert len(depleted) == 2
+    tiny = load("tiny")
+    for i in depleted:
+        left = seen[i]
+        assert truth[left["slot"]]["energy_units"] == 0
+        if i == depleted[-1]:
+            # The flight ended on coming back: over the centre of the location it left, at altitude.
+            centre = RouteGeometry.of(tiny).point_at((left["global_location"] + 0.5) * 5.0)
+            assert math.dist(centre, (at_end["north"], at_end["east"])) < 1.5
+            assert abs(-at_end["down"] - tiny.flight.altitude_m) < 1.5
+            assert at_end["mode"] == "HOLD"
+            assert all(r["kind"] == "away" for r in seen[i + 1:])
+            continue
+        back = next(r for r in seen[i + 1:] if r["kind"] != "away")
+        assert back["kind"] == "route"
+        assert back["global_location"] == left["global_location"]
+        assert truth[back["slot"]]["g"] == left["global_location"]
+        assert truth[back["slot"]]["over_route"]
+        assert all(r["kind"] == "away" for r in seen[i + 1:seen.index(back)])
+        # Between leaving and coming back the mock swapped the battery at the station.
+        swaps = [e for e in mock.events("battery_swapped") if left["slot"] <= e["t"] <= back["slot"]]
+        assert len(swaps) == 1
+    # The slots are consecutive: nothing skipped, nothing counted twice.
+    slots = [r["slot"] for r in seen]
+    assert slots == list(range(slots[0], slots[0] + len(slots)))
+
+def test_taking_over_a_vehicle_already_flying(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    first_port, second_port = free_udp_port(), free_udp_port()
+    first = companion_factory(first_port, tiny_policy, extra=["--slots", "2"])
+    links = [f"udpout://127.0.0.1:{first_port}", f"udpout://127.0.0.1:{second_port}"]
+    mock = mock_autopilot_factory(connect=links, scenario="tiny", speedup=SPEEDUP, seed=7)
+    assert first.wait(timeout=30) == 0
+    assert mock.status()["mode"] == "HOLD"  # left flying, in the autopilot's hands
+    arms = len(mock.events("armed"))
+    # Without --take-over a companion refuses a vehicle that is already flying ...
+    refused = companion_factory(second_port, tiny_policy)
+    assert refused.wait(timeout=30) == 3
+    assert "already flying; pass --take-over" in refused.summary()["outcome"]
+    assert "already flying; pass --take-over" in refused.stderr()
+    # ... with it, it flies on from where the vehicle is, without taking off. (Hovering meanwhile
+    # has nearly emptied tiny's small battery: give it a full one, so that it flies the route.)
+    assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
+    here = mock.status()
+    second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "3"])
+    assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
+    assert len(second.route_slots()) == 3
+    tiny = load("tiny")
+    nearest = global_location(tiny, RouteGeometry.of(tiny).project(here["north"], here["east"]).along_m)
+    assert second.route_slots()[0]["global_location"] == nearest
+    assert len(mock.events("armed")) == arms
+    assert [e["event"] for e in mock.events() if e["event"] == "takeoff_detected"] == ["takeoff_detected"]
+    offboard = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
+    assert len(offboard) == 2
