@@ -155,3 +155,24 @@ def retained_status(url: str, uav_id: str) -> dict[str, Any]:
         raise AssertionError("no status")
 
     return asyncio.run(asyncio.wait_for(read(), 5.0))
+
+
+def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy, extra=["--slots", "9"])
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=9)
+    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
+    assert mock.control({"fault": "battery_unknown", "duration_s": 3.0})["ok"]
+    assert companion.wait(timeout=30) == 0, companion.stderr()[-2000:]
+    truth = {r["slot"]: r for r in mock.truth("slot")}
+    blind = [r for r in companion.slots() if "battery_unknown" in r["faults"]]
+    assert len(blind) >= 2
+    for record in blind:
+        assert not truth[record["slot"]]["battery_reported"]
+        if record["kind"] == "route":
+            # The prediction (last energy minus the level's cost) is what the battery really held.
+            assert record["energy"] == truth[record["slot"]]["energy_units"]
