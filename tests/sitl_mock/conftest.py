@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import os
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -42,6 +43,15 @@ async def mavsdk_mock(mock_autopilot_factory: Callable[..., MockAutopilot],
         mavsdk.destroy()
 
 
+async def wait_flight_mode(tel: Any, mode: Any, within_s: float) -> None:
+    """Wait until MAVSDK's telemetry reports `mode` (a mavsdk FlightMode)."""
+    async def seen() -> None:
+        async for current in tel.subscribe_flight_mode():
+            if current == mode:
+                return
+    await asyncio.wait_for(seen(), within_s)
+
+
 class GroundStation:
     """A pymavlink ground station (sysid 255) listening where the mock sends."""
 
@@ -61,6 +71,8 @@ class GroundStation:
     def command(self, command: int, *params: float, timeout: float = 3.0) -> int:
         """COMMAND_LONG to 1/1; the ACK's result."""
         p = list(params) + [0.0] * (7 - len(params))
+        # A full receive buffer would drop the ACK: read what is queued first.
+        self.drain()
         self.conn.mav.command_long_send(1, 1, command, 0, *p)
         ack = self.wait("COMMAND_ACK", timeout, lambda m: m.command == command)
         return int(ack.result)
@@ -97,6 +109,11 @@ class GroundStation:
             if msg is not None and msg.get_srcSystem() == 1:
                 received.append(msg)
         return received
+
+    def drain(self) -> None:
+        """Read and drop everything queued on the socket."""
+        while self.conn.recv_match(blocking=False) is not None:
+            pass
 
     def mock_address(self) -> tuple[str, int]:
         """Where the mock sends from (pymavlink's udpin learns it from the first datagram)."""
