@@ -99,8 +99,9 @@ def _yaw(north: float, east: float) -> float:
     return math.degrees(math.atan2(east, north)) if math.hypot(north, east) > 1e-6 else 0.0
 
 
-def _altitude_hold(down_m: float, limits: Limits) -> float:
-    return ALTITUDE_GAIN * (-limits.altitude_m - down_m)
+def _altitude_hold(down_m: float, limits: Limits, altitude_m: float | None = None) -> float:
+    target = limits.altitude_m if altitude_m is None else altitude_m
+    return ALTITUDE_GAIN * (-target - down_m)
 
 
 class Guidance:
@@ -128,8 +129,9 @@ class Guidance:
         return clamp(Setpoint(north, east, _altitude_hold(down_m, self.limits), _yaw(dn, de)), self.limits)
 
     def to_point(self, target_north_m: float, target_east_m: float, north_m: float, east_m: float,
-                 down_m: float, speed_mps: float | None = None) -> Setpoint:
-        """Fly straight to a point at altitude, slowing down near it."""
+                 down_m: float, speed_mps: float | None = None, altitude_m: float | None = None
+                 ) -> Setpoint:
+        """Fly straight to a point at the route's altitude (or `altitude_m`), slowing down near it."""
         dn, de = target_north_m - north_m, target_east_m - east_m
         distance = math.hypot(dn, de)
         cruise = self.limits.max_speed_mps if speed_mps is None else speed_mps
@@ -138,7 +140,8 @@ class Guidance:
             north, east = dn / distance * speed, de / distance * speed
         else:
             north, east = 0.0, 0.0
-        return clamp(Setpoint(north, east, _altitude_hold(down_m, self.limits), _yaw(dn, de)), self.limits)
+        down = _altitude_hold(down_m, self.limits, altitude_m)
+        return clamp(Setpoint(north, east, down, _yaw(dn, de)), self.limits)
 
     def hover(self, down_m: float) -> Setpoint:
         down = _altitude_hold(down_m, self.limits) if math.isfinite(down_m) else 0.0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 import math
@@ -328,10 +329,12 @@ class Mission:
         self._along_hint = along
         return self.guidance.along_route(plan, self.clock.now(), t.north_m, t.east_m, t.down_m, along)
 
-    def _to_point(self, target: tuple[float, float], t: Telemetry) -> Setpoint:
+    def _to_point(self, target: tuple[float, float], t: Telemetry, altitude_m: float | None = None
+                  ) -> Setpoint:
         if not self.jump_guard.plausible(t):
             return self.guidance.hover(t.down_m)
-        return self.guidance.to_point(target[0], target[1], t.north_m, t.east_m, t.down_m)
+        return self.guidance.to_point(target[0], target[1], t.north_m, t.east_m, t.down_m,
+                                      altitude_m=altitude_m)
 
     def _route_record(self, k: int, state: FlightState, level: int, faults: tuple[str, ...]) -> SlotRecord:
         return SlotRecord(k, k * self.scenario.uav.slot_s, "route", state.global_location, state.cell,
@@ -371,10 +374,12 @@ class Mission:
                                                           **event.details})
             if instruction.do is Do.FLY_TO:
                 target = (instruction.target_north_m, instruction.target_east_m)
+                height = instruction.target_altitude_m
+                steer = functools.partial(self._to_point, target, altitude_m=height)
                 if offboard:
-                    self.stream.steer = lambda tt, target=target: self._to_point(target, tt)
+                    self.stream.steer = steer
                 else:
-                    await self._start_offboard(lambda tt, target=target: self._to_point(target, tt))  # type: ignore[misc]
+                    await self._start_offboard(steer)
                     offboard = True
             elif instruction.do is Do.LAND:
                 self.stream.steer = None

@@ -18,6 +18,9 @@ ARRIVE_RADIUS_M = 1.0
 SETTLED_SPEED_MPS = 1.0
 """... and the speed below which the UAV counts as stopped there."""
 ALTITUDE_TOLERANCE_M = 1.0
+LANDING_HANDOVER_M = 2.0
+"""Flying to the station the UAV descends to this height on the way, then PX4's LAND takes the last
+metres (PX4 lands at 0.7 m/s below 5 m: descending during the transit saves most of the landing)."""
 TAKEOFF_HANDOVER_M = 2.0
 """Taking off, the companion takes the climb over (in OFFBOARD, at the climb limit, already flying to
 the route) once this high: PX4's takeoff climbs at 1.5 m/s, and hovering costs energy."""
@@ -69,6 +72,8 @@ class Instruction:
     do: Do
     target_north_m: float = math.nan
     target_east_m: float = math.nan
+    target_altitude_m: float | None = None
+    """Flying to a point: the height to fly at (None: the route's altitude)."""
 
 
 @dataclass(frozen=True)
@@ -98,10 +103,11 @@ class ReturnToCharge:
     def step(self, obs: Observation) -> Instruction:
         station_n, station_e = self.station
         if self.phase is Phase.TO_STATION:
-            if self._arrived(obs, station_n, station_e):
+            low = -obs.down_m <= LANDING_HANDOVER_M + ALTITUDE_TOLERANCE_M / 2
+            if low and self._arrived(obs, station_n, station_e):
                 self._enter(Phase.LANDING)
                 return Instruction(Do.LAND)
-            return Instruction(Do.FLY_TO, station_n, station_e)
+            return Instruction(Do.FLY_TO, station_n, station_e, LANDING_HANDOVER_M)
         if self.phase is Phase.LANDING:
             if not obs.in_air:
                 self._enter(Phase.CHARGING)

@@ -20,9 +20,11 @@ def test_a_full_cycle_returns_to_the_point_left() -> None:
 
     step = rtc.step(obs(10.0, 7.5))
     assert step.do is Do.FLY_TO and (step.target_north_m, step.target_east_m) == (5.0, 5.0)
-    # Over the station but still moving: not yet.
-    assert rtc.step(obs(5.0, 5.0, speed=3.0)).do is Do.FLY_TO
-    assert rtc.step(obs(5.2, 5.1)).do is Do.LAND
+    assert step.target_altitude_m == 2.0  # descending on the way
+    # Over the station but still moving, or still high: not yet.
+    assert rtc.step(obs(5.0, 5.0, speed=3.0, down=-2.0)).do is Do.FLY_TO
+    assert rtc.step(obs(5.0, 5.0, down=-6.0)).do is Do.FLY_TO
+    assert rtc.step(obs(5.2, 5.1, down=-2.2)).do is Do.LAND
     assert rtc.phase is Phase.LANDING
     assert rtc.step(obs(5.2, 5.1, down=-4.0)).do is Do.WAIT
     assert rtc.step(obs(5.2, 5.1, down=0.0, in_air=False)).do is Do.WAIT
@@ -49,7 +51,7 @@ def test_a_full_cycle_returns_to_the_point_left() -> None:
 
 def test_charging_waits_for_the_swap_however_long() -> None:
     rtc = ReturnToCharge(TINY, LEFT)
-    rtc.step(obs(5.0, 5.0))
+    rtc.step(obs(5.0, 5.0, down=-2.0))
     rtc.step(obs(5.0, 5.0, down=0.0, in_air=False))
     for _ in range(100):
         assert rtc.step(obs(5.0, 5.0, down=0.0, in_air=False)).do is Do.WAIT
@@ -58,5 +60,5 @@ def test_charging_waits_for_the_swap_however_long() -> None:
 
 def test_landing_is_commanded_once() -> None:
     rtc = ReturnToCharge(TINY, LEFT)
-    dos = [rtc.step(obs(5.0, 5.0, down=d)).do for d in (-10.0, -8.0, -6.0, -2.0)]
+    dos = [rtc.step(obs(5.0, 5.0, down=d)).do for d in (-2.0, -1.5, -1.0, -0.5)]
     assert dos == [Do.LAND, Do.WAIT, Do.WAIT, Do.WAIT]
