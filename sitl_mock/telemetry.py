@@ -180,7 +180,8 @@ def gps_raw_int(v: Vehicle, mav: Any) -> Any:
     n, e, d = v.reported_position()
     lat, lon, alt = v.origin.to_global(n, e, d)
     cog = int(math.degrees(math.atan2(m.ve, m.vn)) % 360.0 * 100) if m.ground_speed > 0.1 else UINT16_MAX
-    return mav.gps_raw_int_encode(v.clock.unix_usec(), mavlink.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7),
+    # time_usec since boot, as PX4 stamps it (world time).
+    return mav.gps_raw_int_encode(v.clock.boot_ms() * 1000, mavlink.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7),
                                   int(lon * 1e7), int(alt * 1000), 80, 120, int(m.ground_speed * 100),
                                   cog, 14)
 
@@ -208,7 +209,7 @@ def home_position(v: Vehicle, mav: Any) -> Any:
     n, e, d = v.controller.home
     lat, lon, alt = v.origin.to_global(n, e, d)
     return mav.home_position_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000), n, e, d,
-                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, v.clock.unix_usec())
+                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, v.clock.boot_ms() * 1000)
 
 
 def autopilot_version(v: Vehicle, mav: Any) -> Any:
