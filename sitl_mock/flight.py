@@ -147,8 +147,9 @@ class FlightController:
             self.rtl_height = max(self.params["RTL_RETURN_ALT"], self.motion.height)
         elif mode is FlightMode.TAKEOFF:
             self.hold_point = (self.motion.north, self.motion.east, -self.takeoff_height)
-        self.on_event("mode", f"Mode {previous.label} -> {mode.label} ({source})",
-                      {"from": previous.label, "to": mode.label, "source": source})
+        if mode is not previous:  # a repeated command (e.g. a retried takeoff) only renews the target
+            self.on_event("mode", f"Mode {previous.label} -> {mode.label} ({source})",
+                          {"from": previous.label, "to": mode.label, "source": source})
 
     # ------------------------------------------------------------------ offboard setpoints
     def offer_setpoint(self, setpoint: Setpoint, now: float) -> None:

@@ -22,6 +22,9 @@ log = logging.getLogger(__name__)
 RETRY_S = 1.0
 PUBLISH_TIMEOUT_S = 5.0
 BATCH = 200
+# Packets waiting for the broker beyond this are dropped as unpublished (a world far faster than
+# the broker must not grow the mock's memory without bound).
+MAX_PENDING = 20_000
 
 
 @dataclass(frozen=True)
@@ -51,14 +54,22 @@ class IoTPublisher:
         self.connected = False
         self._queue: asyncio.Queue[Packet] = asyncio.Queue()
         self._outage_reported = False
+        self._overload_reported = False
 
     def offer(self, packets: list[Packet]) -> None:
         """Hand over a slot's packets; never blocks the flight."""
         if not self.connected:
             self.unpublished += len(packets)
             return
-        for p in packets:
+        room = max(MAX_PENDING - self._queue.qsize(), 0)
+        for p in packets[:room]:
             self._queue.put_nowait(p)
+        if len(packets) > room:
+            self.unpublished += len(packets) - room
+            if not self._overload_reported:
+                log.warning("MQTT: more than %d packets waiting for the broker; dropping (unpublished)",
+                            MAX_PENDING)
+                self._overload_reported = True
 
     async def run(self) -> None:
         if self.broker is None:
