@@ -137,8 +137,13 @@ class Mission:
             self._ended.set_result(f"stopped:{reason}")
 
     async def _watch(self) -> None:
+        mode: FlightMode | None = None
         async for t in self.vehicle.telemetry():
             self.clock.observe(t.autopilot_time_s, t.received_wall_s)
+            if t.flight_mode is not mode:
+                if mode is not None:
+                    self.reporting.event("mode", {"from": mode.value, "to": t.flight_mode.value})
+                mode = t.flight_mode
             takeover = self.authority.observe(t.flight_mode)
             if takeover is not None:
                 self.stream.steer = None

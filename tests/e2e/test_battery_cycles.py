@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,7 @@ import pytest
 from companion_process import CompanionProcess
 from mock_autopilot import MockAutopilot, free_udp_port
 from mqtt_broker import MosquittoBroker
+from mqtt_listener import MqttListener
 
 from policies.air import RouteGeometry, global_location
 from policies.scenario import load
@@ -31,7 +33,9 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     mosquitto: MosquittoBroker, tiny_policy: Path,
 ) -> None:
     port = free_udp_port()
-    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--charges", "2"])
+    ground = MqttListener(mosquitto.url, "fastorslow/uav/cycles/#")
+    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url,
+                                  extra=["--charges", "2", "--uav-id", "cycles"])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=3, mqtt=mosquitto.url)
     assert companion.wait(timeout=50) == 0, companion.stderr()[-3000:]
@@ -79,6 +83,21 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     # The slots are consecutive: nothing skipped, nothing counted twice.
     slots = [r["slot"] for r in seen]
     assert slots == list(range(slots[0], slots[0] + len(slots)))
+
+    # What a ground station heard: one report per slot with the decision, every phase of both charges.
+    time.sleep(0.5)
+    ground.stop()
+    reports = ground.on("slot")
+    assert [r["slot"] for r in reports] == slots
+    assert [(r["slot"], r["speed_level"]) for r in reports if r["kind"] == "route"] == [
+        (r["slot"], r["speed_level"]) for r in route]
+    phases = [e["phase"] for e in ground.on("event") if e["kind"] == "return_to_charge"]
+    one = ["to_station", "landing", "charging", "taking_off", "to_route", "resumed"]
+    assert phases == one + one
+    modes = [(e["from"], e["to"]) for e in ground.on("event") if e["kind"] == "mode"]
+    assert modes.count(("offboard", "land")) == 2  # one landing per charge
+    assert modes.count(("takeoff", "offboard")) == 3  # after the first takeoff and after each swap
+    assert [s["state"] for s in ground.on("status")][-1] == "offline"
 
 def test_taking_over_a_vehicle_already_flying(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
