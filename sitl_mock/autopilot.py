@@ -43,6 +43,7 @@ MAX_TICK_HZ = 100.0
 # Longest world step taken at once, in ticks (a stalled process must not teleport the vehicle).
 MAX_STEP_TICKS = 10
 REJECT_REPORT_EVERY_S = 2.0  # wall seconds between reports of rejected setpoints
+SETTLE_S = 2.0  # wall seconds, at exit, for the broker to acknowledge what is in flight
 DEFAULT_OVER_ROUTE_M = 3.0
 
 SEVERITY = {"offboard_lost": mavlink.MAV_SEVERITY_CRITICAL, "fault": mavlink.MAV_SEVERITY_WARNING,
@@ -140,6 +141,8 @@ class Autopilot:
                     break
                 await asyncio.sleep(self.tick_wall)
         finally:
+            # Publishes in flight at the stop still count once the broker acknowledges them.
+            await self.publisher.settle(SETTLE_S)
             for t in tasks:
                 t.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
@@ -225,6 +228,7 @@ class Autopilot:
             "station_m": round(self.station.distance(m.north, m.east), 3),
             "packets_slot": len(packets), "packets_published": self.publisher.published,
             "packets_unpublished": self.publisher.unpublished,
+            "setpoints_received": c.setpoints_received, "setpoints_rejected": self.setpoints_rejected,
         })
 
     # ------------------------------------------------------------------ faults
@@ -378,7 +382,8 @@ class Autopilot:
                 "landed_state": c.landed_state.name, "north": round(m.north, 3), "east": round(m.east, 3),
                 "down": round(m.down, 3), "speed_mps": round(m.ground_speed, 3),
                 "battery": round(self.battery.fraction, 6),
-                "energy_units": energy_units(self.scenario, self.battery.fraction), **self.summary()}
+                "energy_units": energy_units(self.scenario, self.battery.fraction),
+                "setpoints_received": c.setpoints_received, **self.summary()}
 
     def summary(self) -> dict[str, Any]:
         return {"slots": self.slot + 1, "slots_over_route": self.slots_over_route,

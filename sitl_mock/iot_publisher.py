@@ -55,6 +55,7 @@ class IoTPublisher:
         self._queue: asyncio.Queue[Packet] = asyncio.Queue()
         self._outage_reported = False
         self._overload_reported = False
+        self._in_flight = 0
 
     def offer(self, packets: list[Packet]) -> None:
         """Hand over a slot's packets; never blocks the flight."""
@@ -97,9 +98,11 @@ class IoTPublisher:
             batch = [await self._queue.get()]
             while not self._queue.empty() and len(batch) < BATCH:
                 batch.append(self._queue.get_nowait())
+            self._in_flight = len(batch)
             results = await asyncio.gather(
                 *(client.publish(p.topic, p.payload(), qos=1, timeout=PUBLISH_TIMEOUT_S) for p in batch),
                 return_exceptions=True)
+            self._in_flight = 0
             failed = [r for r in results if isinstance(r, BaseException)]
             self.published += len(batch) - len(failed)
             self.unpublished += len(failed)
@@ -113,4 +116,12 @@ class IoTPublisher:
                 self.unpublished += 1
 
     def pending(self) -> int:
-        return self._queue.qsize()
+        """Packets handed over whose fate is not known yet (queued, or awaiting PUBACK)."""
+        return self._queue.qsize() + self._in_flight
+
+    async def settle(self, within_s: float) -> None:
+        """Wait (at most `within_s` wall seconds) until every packet handed over is acknowledged."""
+        deadline = asyncio.get_running_loop().time() + within_s
+        # A short poll over several counters, once, at exit.
+        while self.connected and self.pending() and asyncio.get_running_loop().time() < deadline:  # noqa: ASYNC110
+            await asyncio.sleep(0.02)

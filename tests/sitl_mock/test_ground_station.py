@@ -127,6 +127,11 @@ def test_offboard_needs_setpoints_and_fails_safe_when_they_stop(
     assert any("offboard control lost" in t for t in texts), texts
     lost = mock.events("offboard_lost")
     assert len(lost) == 1 and 1.0 <= lost[0]["age_s"] <= 1.0 + 0.2 * SPEEDUP
+    # The ground truth counts the setpoints: they rose while streamed and stopped with the stream.
+    counts = [r["setpoints_received"] for r in mock.truth("slot")]
+    assert counts == sorted(counts) and counts[-1] == mock.status()["setpoints_received"] > 20
+    after = [r["setpoints_received"] for r in mock.truth("slot") if r["t"] > lost[0]["t"]]
+    assert after and len(set(after)) == 1
     # The vehicle brakes and holds position in POSCTL.
     gcs.pump(2.0)
     assert gcs.wait("LOCAL_POSITION_NED").vy == pytest.approx(0.0, abs=0.1)
