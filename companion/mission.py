@@ -224,7 +224,7 @@ class Mission:
         return await self._slot_loop()
 
     async def _take_off(self) -> None:
-        self.authority.expect(BEFORE_OFFBOARD)
+        self.authority.expect(BEFORE_OFFBOARD | {self._latest().flight_mode})
         await self.vehicle.arm()
         await self.vehicle.takeoff(self.scenario.flight.altitude_m)
         self.reporting.event("takeoff", {"altitude_m": self.scenario.flight.altitude_m})
@@ -233,7 +233,7 @@ class Mission:
                          timeout_s=self.clock.wall_seconds(TAKEOFF_TIMEOUT_S), what="the takeoff")
 
     async def _start_offboard(self, steer: Callable[[Telemetry], Setpoint]) -> None:
-        before = self.authority.expected or frozenset(BEFORE_OFFBOARD)
+        before = (self.authority.expected or frozenset(BEFORE_OFFBOARD)) | {self._latest().flight_mode}
         self.authority.expect(before | {FlightMode.OFFBOARD}, settle_to={FlightMode.OFFBOARD})
         first = steer(self._latest())
         await self.vehicle.start_offboard(first.north_mps, first.east_mps, first.down_mps, first.yaw_deg)

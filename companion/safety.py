@@ -16,8 +16,6 @@ from companion.vehicle import FlightMode
 
 log = logging.getLogger(__name__)
 
-# Modes a human selects: the companion never asks for them, so seeing one means a pilot took over.
-PILOT_MODES = frozenset({FlightMode.MANUAL, FlightMode.ALTCTL, FlightMode.POSCTL, FlightMode.OTHER})
 
 
 @dataclass(frozen=True)
@@ -32,7 +30,12 @@ class Takeover:
 
 
 class Authority:
-    """The modes the companion's last command can leave the vehicle in; anything else is a takeover."""
+    """The modes the companion's last command can leave the vehicle in; anything else is a takeover.
+
+    Nothing is judged before the companion's first command (a vehicle found in POSCTL on the ground,
+    or handed over with --take-over, has not been taken from it); each command names the modes it can
+    lead to, the mode the vehicle was in when it was given included.
+    """
 
     def __init__(self) -> None:
         self.expected: frozenset[FlightMode] = frozenset()
@@ -58,7 +61,7 @@ class Authority:
             return None
         if self._settle_to is not None and mode in self._settle_to:
             self.expected, self._settle_to = self._settle_to, None
-        if mode in PILOT_MODES or (self.expected and mode not in self.expected):
+        if self.expected and mode not in self.expected:
             self.takeover = Takeover(mode, self.expected)
             log.warning("%s; the companion stops commanding, and will not switch back",
                         self.takeover.describe())

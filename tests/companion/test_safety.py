@@ -18,9 +18,19 @@ def test_entering_offboard_then_a_pilot_switch_is_a_takeover() -> None:
     assert "hold" in takeover.describe()
 
 
-def test_pilot_modes_are_always_a_takeover_and_it_is_final() -> None:
+def test_nothing_is_judged_before_the_first_command() -> None:
     authority = Authority()
-    authority.expect(set(FlightMode))
+    assert authority.observe(FlightMode.POSCTL) is None  # found so: nobody took it from us
+    assert not authority.released
+    authority.expect({FlightMode.POSCTL, FlightMode.TAKEOFF, FlightMode.HOLD})  # arming from POSCTL
+    assert authority.observe(FlightMode.POSCTL) is None
+    assert authority.observe(FlightMode.TAKEOFF) is None
+    assert not authority.released
+
+
+def test_a_pilot_mode_after_our_command_is_a_takeover_and_it_is_final() -> None:
+    authority = Authority()
+    authority.expect({FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.OFFBOARD})
     assert authority.observe(FlightMode.POSCTL) is not None
     assert authority.released
     # Even OFFBOARD again does not give the companion the vehicle back, and no second report comes.
