@@ -14,7 +14,7 @@ import statistics
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from companion.mission import FlightResult, PacketCounting
+from companion.flight_record import FlightResult, PacketCounting
 from companion.speed_policy import SpeedPolicy
 from policies.evaluation import exact_figures
 from policies.scenario import Scenario

@@ -16,15 +16,16 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 from companion.autopilot_clock import AutopilotClock
+from companion.flight_record import FlightResult, LogReporting, PacketCounting, Reporting, SlotRecord
 from companion.guidance import Guidance, Setpoint, SlotPlan
 from companion.return_to_charge import TAKEOFF_HANDOVER_M, Do, Observation, ReturnToCharge, RoutePoint
 from companion.safety import Authority
-from companion.setpoint_stream import SetpointStream, StreamFigures
+from companion.setpoint_stream import SetpointStream
 from companion.speed_policy import SpeedPolicy
 from companion.state_mapping import FlightState, JumpGuard, StateMapper, TelemetryFault
 from companion.vehicle import FlightMode, Telemetry, Vehicle, VehicleError
@@ -41,62 +42,6 @@ RTC_TICK_S = 0.02
 """Wall seconds between two looks at the vehicle during return-to-charge."""
 
 BEFORE_OFFBOARD = {FlightMode.READY, FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.UNKNOWN}
-
-
-class Reporting(Protocol):
-    """What the flight tells the world (MQTT in `companion.reporter`); must never block the flight."""
-
-    def slot(self, report: dict[str, Any]) -> None: ...
-
-    def event(self, kind: str, details: dict[str, Any]) -> None: ...
-
-
-class PacketCounting(Protocol):
-    def packets_in_slot(self, slot: int) -> int: ...
-
-    def stored_count(self) -> int: ...
-
-
-class LogReporting:
-    """Reporting into Python logging only (no broker)."""
-
-    def slot(self, report: dict[str, Any]) -> None:
-        log.debug("slot %s", report)
-
-    def event(self, kind: str, details: dict[str, Any]) -> None:
-        log.info("event %s %s", kind, details)
-
-
-@dataclass(frozen=True)
-class SlotRecord:
-    """One slot as the companion saw and flew it."""
-
-    slot: int
-    autopilot_time_s: float
-    kind: str
-    """"route" (a decision was taken), "depleted" (e = 0: leaving), "away" (charging, transit), "no_state"."""
-    global_location: int | None = None
-    cell: int | None = None
-    location: int | None = None
-    energy: int | None = None
-    speed_level: int | None = None
-    along_m: float | None = None
-    cross_m: float | None = None
-    faults: tuple[str, ...] = ()
-
-
-@dataclass
-class FlightResult:
-    outcome: str
-    """"done", "pilot_takeover", "stopped:<signal>", "telemetry_lost" or "vehicle_error: ..."."""
-    records: list[SlotRecord] = field(default_factory=list)
-    away_slots: list[int] = field(default_factory=list)
-    """Per charge: slots from the depleted slot (included) to resumption on the route."""
-    charges: int = 0
-    stream: StreamFigures | None = None
-    first_slot: int | None = None
-    end_slot: int | None = None
-    """The slot at which the flight ended (not flown)."""
 
 
 @dataclass(frozen=True)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from companion.flight_record import FlightResult, SlotRecord
 from companion.flight_summary import summarize
-from companion.mission import FlightResult, SlotRecord
 from companion.setpoint_stream import StreamFigures
 from companion.speed_policy import SpeedPolicy
 from policies.baselines import fixed_speed
