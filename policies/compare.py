@@ -12,7 +12,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from policies import d3ql, qlearning
+from policies import qlearning
+from policies.d3ql_config import D3QLConfig, Objective
 from policies.evaluation import Figures, exact_figures
 from policies.model import IntArray, Model
 from policies.scenario import Scenario
@@ -21,13 +22,15 @@ from policies.solver import solve_average, solve_discounted
 
 Learner = Callable[[Scenario, int, int], IntArray]
 
-AVERAGE_GAMMA = d3ql.D3QLConfig().average_gamma
+AVERAGE_GAMMA = D3QLConfig().average_gamma
 """Q-learning's average mode uses the same discount near 1 as D3QL's."""
 
 
-def _d3ql(objective: d3ql.Objective) -> Learner:
+def _d3ql(objective: Objective) -> Learner:
     def learn(scenario: Scenario, steps: int, seed: int) -> IntArray:
-        return d3ql.train(scenario, steps, seed, d3ql.D3QLConfig(objective=objective)).actions
+        from policies import d3ql  # torch is imported only when a network is trained
+
+        return d3ql.train(scenario, steps, seed, D3QLConfig(objective=objective)).actions
 
     return learn
 

@@ -11,7 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from policies import experiments
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario
 
 
@@ -22,7 +21,7 @@ def register(subparsers: Subparsers) -> None:
     p.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..K-1 per learner and z (default 3)")
     p.add_argument("--steps", type=int, default=50_000, help="environment steps per run (default 50000)")
-    p.add_argument("--z", type=float, nargs="+", default=list(experiments.Z_VALUES),
+    p.add_argument("--z", type=float, nargs="+", default=[5.0, 10.0, 15.0, 20.0, 25.0, 30.0],
                    help="mean charging times (default 5 10 15 20 25 30; 10 gives Fig. 2 and 3)")
     p.add_argument("--curve-every", type=int, default=1_000, metavar="STEPS",
                    help="steps between points of the learning curves")
@@ -30,6 +29,8 @@ def register(subparsers: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from policies import experiments  # trains networks: imports torch
+
     scenario = load_scenario(args.scenario)
     if args.seeds < 1 or args.steps < 1:
         raise CommandError("--seeds and --steps must be positive")

@@ -16,7 +16,7 @@ from typing import Any
 from policies import pretrained
 from policies.artifact import write_artifact
 from policies.commands import CommandError, Subparsers, emit
-from policies.d3ql import D3QLConfig, Objective, train
+from policies.d3ql_config import D3QLConfig, Objective
 from policies.evaluation import exact_figures
 from policies.model import Model
 from policies.scenario import load
@@ -60,6 +60,8 @@ def register(subparsers: Subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.out.parent.is_dir():
         raise CommandError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    from policies.d3ql import train  # torch is imported only when a network is trained
+
     summary: dict[str, Any] = {}
     for entry in SHIPPED:
         if args.only and entry.name not in args.only:

@@ -7,15 +7,18 @@ objective, the exact start value) of the greedy policy, evaluated every `--repor
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
 from policies.artifact import write_artifact
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
-from policies.d3ql import D3QLConfig, Progress, train
+from policies.d3ql_config import D3QLConfig
 from policies.evaluation import exact_figures
 from policies.hyperparameters import add_arguments, from_arguments
+
+if TYPE_CHECKING:
+    from policies.d3ql import Progress
 
 
 def register(subparsers: Subparsers) -> None:
@@ -45,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if config.n_envs < 1:
         raise CommandError(f"--n-envs: expected at least 1 environment, got {config.n_envs}")
     report_every = args.report_every or max(config.n_envs, args.steps // 50)
+    from policies.d3ql import train  # torch is imported only when a network is trained
 
     bar = tqdm(total=args.steps, unit="step", unit_scale=True, disable=args.no_progress, desc="d3ql")
 

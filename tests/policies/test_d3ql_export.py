@@ -48,8 +48,15 @@ def test_table_round_trip_with_numpy_alone(artifact, tmp_path, tiny):
     assert (policy.algorithm, policy.objective) == ("d3ql", "discounted")
 
 
-def test_table_policy_does_not_import_torch():
-    code = "import sys, policies.table_policy; sys.exit('torch' in sys.modules)"
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import sys, policies.table_policy; sys.exit('torch' in sys.modules)",
+        # The command line offers every D3QL flag without loading torch (a table export never does).
+        "import sys, policies.cli; policies.cli.build_parser(); sys.exit('torch' in sys.modules)",
+    ],
+)
+def test_no_torch_where_none_is_needed(code):
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
