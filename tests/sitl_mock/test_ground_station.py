@@ -69,6 +69,19 @@ def test_telemetry_looks_like_px4(mock_autopilot_factory: Callable[..., MockAuto
     positions = sum(m.get_type() == "LOCAL_POSITION_NED" for m in received)
     assert beats >= 2 * min(SPEEDUP, 50) * 0.8
     assert 2 * 50 * 0.7 <= positions <= 2 * 50 * 1.1
+    # On request: AUTOPILOT_VERSION (MAVLink 2 capable); rates by SET_MESSAGE_INTERVAL (world µs).
+    gcs.drain()
+    gcs.conn.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                   0, 0, 0, 0, 0, 0)
+    version = gcs.wait("AUTOPILOT_VERSION")
+    assert version.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, 100_000) == 0
+    gcs.pump(0.2)
+    batteries = sum(m.get_type() == "BATTERY_STATUS" for m in gcs.pump(2.0))
+    assert batteries == pytest.approx(2.0 * 10 * SPEEDUP, rel=0.2)  # 10 Hz of world time
+    assert gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_BATTERY_STATUS, -1) == 0
+    gcs.pump(0.2)
+    assert not any(m.get_type() == "BATTERY_STATUS" for m in gcs.pump(1.0))
 
 
 def test_modes_parameters_and_landing(mock_autopilot_factory: Callable[..., MockAutopilot],
