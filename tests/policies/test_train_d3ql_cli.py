@@ -29,7 +29,7 @@ def test_train_writes_an_artifact_with_weights_and_every_hyperparameter(tmp_path
 
 
 def test_bad_steps_is_one_clear_error(tmp_path, capsys):
-    argv = ["train", "d3ql", "--scenario", "tiny", "--steps", "0", "--seed", "0", "--out", str(tmp_path / "a")]
+    argv = ["train", "d3ql", "--scenario", "tiny", "--steps", "0", "--seed", "0", "--out", str(tmp_path)]
     code = main(argv)
     assert code == 2
     assert "--steps: expected a positive number of steps, got 0" in capsys.readouterr().err
