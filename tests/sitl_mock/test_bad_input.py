@@ -6,8 +6,8 @@ import math
 from collections.abc import Callable
 
 import pytest
-from conftest import GroundStation
 from mock_autopilot import MockAutopilot
+from mock_clients import GroundStation
 from pymavlink import mavutil
 from test_ground_station import OFFBOARD, start_mock, take_off
 

@@ -9,8 +9,8 @@ import time
 from collections.abc import Callable
 
 import pytest
-from conftest import GroundStation, MavsdkSide
 from mock_autopilot import MockAutopilot
+from mock_clients import GroundStation, MavsdkSide
 from pymavlink import mavutil
 from test_ground_station import AUTO, HOLD, POSCTL, start_mock, take_off
 

@@ -8,8 +8,8 @@ import time
 from collections.abc import Callable
 
 import pytest
-from conftest import GroundStation
 from mock_autopilot import MockAutopilot
+from mock_clients import GroundStation
 from pymavlink import mavutil
 
 from policies.scenario import load

@@ -10,8 +10,8 @@ from typing import Any
 
 import paho.mqtt.client as paho
 import pytest
-from conftest import GroundStation
 from mock_autopilot import MockAutopilot, free_udp_port
+from mock_clients import GroundStation
 from mqtt_broker import MosquittoBroker
 from pymavlink import mavutil
 from test_ground_station import OFFBOARD, start_mock, take_off

@@ -8,10 +8,10 @@ from collections.abc import AsyncIterator, Callable
 from typing import TypeVar
 
 import pytest
-from conftest import MavsdkSide
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, VelocityNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
+from mock_clients import MavsdkSide
 
 from policies.air import battery_fraction_per_unit
 from policies.scenario import load

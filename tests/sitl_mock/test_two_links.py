@@ -8,12 +8,12 @@ import math
 from typing import Any
 
 import pytest
-from conftest import GroundStation, wait_flight_mode
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mock_autopilot import MockAutopilot, free_udp_port
+from mock_clients import GroundStation, wait_flight_mode
 from pymavlink import mavutil
 
 from policies.air import RouteGeometry, battery_fraction_per_unit
