@@ -79,7 +79,6 @@ class FlightController:
         self.rtl_phase = "climb"
         self.rtl_height = 0.0
         self.battery_known = True
-        self._armed_at = 0.0
         self._flew_since_arming = False
         self._on_ground_since: float | None = None
         self._was_airborne = not motion.on_ground
@@ -94,7 +93,6 @@ class FlightController:
             if reason:
                 raise CommandRefusedError(f"Arming denied: {reason}")
         self.armed = True
-        self._armed_at = now
         self._flew_since_arming = not self.motion.on_ground
         self._on_ground_since = now if self.motion.on_ground else None
         self.hold_point = (self.motion.north, self.motion.east, self.motion.down)
