@@ -361,17 +361,22 @@ class Mission:
     # -- helpers -------------------------------------------------------------------------------------
     @staticmethod
     def _at(t: Telemetry | None, autopilot_s: float) -> Telemetry | None:
-        """The snapshot carried forward to `autopilot_s` at its velocity: position arrives at 20 Hz of
-        the autopilot's time at best (less under a speedup), so it is a fraction of a slot old."""
+        """The snapshot carried to `autopilot_s`: forward when it is older (position comes at 20 Hz of
+        the autopilot's time at best, less under a speedup), back when the loop woke a little late and
+        a newer one is in. Position at its velocity, battery at its reported current."""
         if t is None or not math.isfinite(t.autopilot_time_s):
             return t
         age = autopilot_s - t.autopilot_time_s
-        if not 0 < age < 1.0:
+        if not -1.0 < age < 1.0 or age == 0.0:
             return t
+        fraction = t.battery_fraction
+        if fraction is not None and math.isfinite(t.battery_drain_per_s):
+            fraction -= t.battery_drain_per_s * age
         return replace(t, autopilot_time_s=autopilot_s,
                        north_m=t.north_m + t.velocity_north_mps * age,
                        east_m=t.east_m + t.velocity_east_mps * age,
-                       down_m=t.down_m + t.velocity_down_mps * age)
+                       down_m=t.down_m + t.velocity_down_mps * age,
+                       battery_fraction=fraction)
 
     def _location_centre(self, g: int) -> tuple[float, float]:
         return self.guidance.route.point_at((g + 0.5) * self.scenario.route.location_step_m)

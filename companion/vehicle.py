@@ -54,6 +54,8 @@ class Telemetry:
     in_air: bool
     received_wall_s: float
     """time.monotonic() when the newest part of this snapshot arrived (for staleness checks)."""
+    battery_drain_per_s: float = 0.0
+    """Battery fraction drawn per autopilot second at the reported current (0 when unknown)."""
 
 
 class VehicleError(RuntimeError):
