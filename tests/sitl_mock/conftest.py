@@ -24,11 +24,11 @@ async def mavsdk_mock(mock_autopilot_factory: Callable[..., MockAutopilot],
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     mavsdk = Mavsdk(config)
     try:
-        await mavsdk.add_any_connection(f"udpin://0.0.0.0:{port}")
+        connection = await mavsdk.add_any_connection(f"udpin://0.0.0.0:{port}")
         mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", **kwargs)
         system = await mavsdk.first_autopilot(15.0)
         assert system is not None, f"MAVSDK found no autopilot:\n{mock.stderr()}"
-        yield MavsdkSide(mavsdk, system, mock)
+        yield MavsdkSide(mavsdk, system, mock, connection)
     finally:
         mavsdk.destroy()
 

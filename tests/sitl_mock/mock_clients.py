@@ -21,6 +21,8 @@ class MavsdkSide:
     mavsdk: Mavsdk
     system: System
     mock: MockAutopilot
+    connection: Any
+    """MAVSDK's handle of the link (for `mavsdk.remove_connection`)."""
 
 
 async def wait_flight_mode(tel: Any, mode: Any, within_s: float) -> None:

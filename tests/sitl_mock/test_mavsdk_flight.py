@@ -109,3 +109,27 @@ async def test_connect_arm_takeoff_offboard_battery_rtl(mavsdk_mock: MavsdkSide)
     assert events.count("armed") == 1 and "landed" in events and "disarmed" in events
     assert "offboard_lost" not in events  # MAVSDK's 20 Hz stream is enough at this speedup
     assert mock.running
+
+
+@pytest.mark.mock(scenario="tiny", speedup=SPEEDUP)
+async def test_mavsdk_setpoints_stopping_trigger_the_failsafe(mavsdk_mock: MavsdkSide) -> None:
+    system, mock = mavsdk_mock.system, mavsdk_mock.mock
+    tel, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+    await wait_for(tel.subscribe_health(), lambda h: h.is_armable, 10)
+    await action.arm()
+    await action.takeoff()
+    await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 30)
+    await offboard.set_velocity_ned(VelocityNedYaw(0.0, 2.0, 0.0, 90.0))
+    await offboard.start()
+    await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.OFFBOARD, 5)
+    assert mock.status()["mode"] == "OFFBOARD"
+    # The companion's link goes away: setpoints stop, the failsafe takes over.
+    await mavsdk_mock.mavsdk.remove_connection(mavsdk_mock.connection)
+    deadline = asyncio.get_running_loop().time() + 5.0
+    while mock.status()["mode"] == "OFFBOARD":
+        assert asyncio.get_running_loop().time() < deadline, "no failsafe"
+        await asyncio.sleep(0.05)
+    status = mock.status()
+    assert status["mode"] == "POSCTL" and status["armed"]
+    lost = mock.events("offboard_lost")
+    assert len(lost) == 1 and lost[0]["age_s"] >= 1.0
