@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+from mock_autopilot import free_udp_port
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -36,3 +43,21 @@ def test_bad_arguments_give_one_clear_error() -> None:
         assert result.returncode == 2
         errors = [line for line in result.stderr.splitlines() if line.startswith("sitl-mock: error:")]
         assert len(errors) == 1 and message in errors[0], result.stderr
+
+
+def test_udpin_link_answers_whoever_speaks(mock_autopilot_factory) -> None:  # type: ignore[no-untyped-def]
+    port = free_udp_port()
+    mock_autopilot_factory(connect=f"udpin://127.0.0.1:{port}", scenario="tiny")
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, dialect="common")
+    try:
+        deadline = time.monotonic() + 10
+        heartbeat = None
+        while heartbeat is None and time.monotonic() < deadline:
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)  # the mock learns where to send from this
+            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert heartbeat is not None and heartbeat.get_srcSystem() == 1
+        gcs.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+        assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_UNSUPPORTED
+    finally:
+        gcs.close()
