@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import statistics
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -49,9 +49,12 @@ class SetpointStream:
         self.clock = clock
         self.authority = authority
         self.steer: Steer | None = None
-        self._sent_wall: list[float] = []
-        self._gaps: list[float] = []
-        self._streaming_wall_s = 0.0
+        # Running figures (a flight may last hours at 250 Hz: no list of every setpoint).
+        self._sent = 0
+        self._gap_count = 0
+        self._gap_sum = 0.0
+        self._gap_sum_squares = 0.0
+        self._gap_max = 0.0
         self._streaming_autopilot_s = 0.0
         self._task: asyncio.Task[None] | None = None
 
@@ -84,11 +87,14 @@ class SetpointStream:
                     log.warning("%s", exc)
                 now = time.monotonic()
                 if last is not None:
-                    self._gaps.append(now - last)
-                    self._streaming_wall_s += now - last
-                    self._streaming_autopilot_s += (now - last) * self.clock.rate
+                    gap = now - last
+                    self._gap_count += 1
+                    self._gap_sum += gap
+                    self._gap_sum_squares += gap * gap
+                    self._gap_max = max(self._gap_max, gap)
+                    self._streaming_autopilot_s += gap * self.clock.rate
                 last = now
-                self._sent_wall.append(now)
+                self._sent += 1
             else:
                 last = None  # a pause we chose (landed, charging, handed over) is not a gap
             next_at += period
@@ -99,17 +105,15 @@ class SetpointStream:
             await asyncio.sleep(max(delay, 0.0))
 
     def figures(self) -> StreamFigures:
-        gaps = self._gaps
+        n, total = self._gap_count, self._gap_sum
+        variance = max(self._gap_sum_squares / n - (total / n) ** 2, 0.0) if n > 1 else 0.0
         return StreamFigures(
-            setpoints=len(self._sent_wall),
-            wall_hz=len(gaps) / self._streaming_wall_s if self._streaming_wall_s > 0 else 0.0,
-            autopilot_hz=len(gaps) / self._streaming_autopilot_s if self._streaming_autopilot_s > 0 else 0.0,
-            max_gap_ms=max(gaps) * 1000.0 if gaps else 0.0,
-            jitter_ms=statistics.pstdev(gaps) * 1000.0 if len(gaps) > 1 else 0.0,
+            setpoints=self._sent,
+            wall_hz=n / total if total > 0 else 0.0,
+            autopilot_hz=n / self._streaming_autopilot_s if self._streaming_autopilot_s > 0 else 0.0,
+            max_gap_ms=self._gap_max * 1000.0,
+            jitter_ms=math.sqrt(variance) * 1000.0,
         )
-
-    def gaps_s(self) -> list[float]:
-        return list(self._gaps)
 
 
 def _fields(s: Setpoint) -> tuple[float, float, float, float]:

@@ -1,0 +1,74 @@
+"""The setpoint stream: its rate in autopilot time, its figures, and silence once the vehicle is not ours.
+
+The vehicle here only records what it is sent (the stream's own job is the timing); flying against
+a real autopilot is tests/e2e.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import AsyncIterator
+
+from companion.autopilot_clock import AutopilotClock
+from companion.guidance import Setpoint
+from companion.safety import Authority
+from companion.setpoint_stream import SetpointStream
+from companion.vehicle import FlightMode, Telemetry
+
+
+class RecordingVehicle:
+    def __init__(self) -> None:
+        self.sent: list[float] = []
+        self.snapshot = Telemetry(0.0, 0.0, 0.0, -10.0, 0.0, 0.0, 0.0, 1.0, 2e-4, FlightMode.OFFBOARD,
+                                  True, True, time.monotonic())
+
+    async def set_velocity_ned(self, north_mps: float, east_mps: float, down_mps: float,
+                               yaw_deg: float) -> None:
+        self.sent.append(time.monotonic())
+
+    def latest(self) -> Telemetry:
+        return self.snapshot
+
+    def telemetry(self) -> AsyncIterator[Telemetry]:  # not used by the stream
+        raise NotImplementedError
+
+
+async def test_streams_at_25_hz_of_autopilot_time_and_stops_when_released() -> None:
+    vehicle = RecordingVehicle()
+    clock = AutopilotClock(time_scale=4.0)  # the autopilot runs 4× the wall clock: 100 Hz of wall time
+    clock.observe(0.0, time.monotonic())
+    authority = Authority()
+    stream = SetpointStream(vehicle, clock, authority)  # type: ignore[arg-type]
+    stream.steer = lambda t: Setpoint(1.0, 0.0, 0.0, 0.0)
+    stream.start()
+    await asyncio.sleep(1.0)
+    figures = stream.figures()
+    assert 85 <= figures.wall_hz <= 105
+    assert 21 <= figures.autopilot_hz <= 26
+    assert figures.max_gap_ms < 60
+    assert figures.setpoints == len(vehicle.sent)
+    # Someone else has the vehicle: not one more setpoint.
+    authority.expect({FlightMode.OFFBOARD})
+    authority.observe(FlightMode.POSCTL)
+    await asyncio.sleep(0.02)
+    count = len(vehicle.sent)
+    await asyncio.sleep(0.3)
+    assert len(vehicle.sent) == count
+    await stream.stop()
+
+
+async def test_a_pause_chosen_by_the_flight_is_not_a_gap() -> None:
+    vehicle = RecordingVehicle()
+    clock = AutopilotClock(time_scale=1.0)
+    clock.observe(0.0, time.monotonic())
+    stream = SetpointStream(vehicle, clock, Authority())  # type: ignore[arg-type]
+    stream.steer = lambda t: Setpoint(0.0, 0.0, 0.0, 0.0)
+    stream.start()
+    await asyncio.sleep(0.3)
+    stream.steer = None  # landed: nothing to stream
+    await asyncio.sleep(0.5)
+    stream.steer = lambda t: Setpoint(0.0, 0.0, 0.0, 0.0)
+    await asyncio.sleep(0.3)
+    await stream.stop()
+    assert stream.figures().max_gap_ms < 60
