@@ -132,8 +132,16 @@ async def fly_mission(config: FlightConfig, connect: str, iot: IotSide) -> Missi
     vehicle = MavsdkVehicle()
     mission = Mission(config, vehicle, iot.reporter, iot.collector)
     on_stop_signals(mission.stop)
+    connecting = asyncio.ensure_future(vehicle.connect(connect))
     try:
-        await vehicle.connect(connect)
+        # A signal while waiting for the autopilot ends the wait too.
+        while not connecting.done() and mission.stop_requested is None:
+            await asyncio.wait({connecting}, timeout=0.1)
+        if mission.stop_requested is not None:
+            connecting.cancel()
+            mission.result.outcome = mission.stop_requested
+            return mission
+        connecting.result()
     except VehicleError as exc:
         log.error("%s", exc)
         mission.result.outcome = f"vehicle_error: {exc}"

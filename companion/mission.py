@@ -72,13 +72,16 @@ class Mission:
         self.stream = SetpointStream(vehicle, self.clock, self.authority)
         self.result = FlightResult(outcome="running")
         self._ended: asyncio.Future[str] | None = None
+        self.stop_requested: str | None = None
         self._along_hint: float | None = None
         self._slot_log: Any = None
 
     # -- the outside world ends the flight ---------------------------------------------------------------
     def stop(self, reason: str) -> None:
         """Ask the flight to end (a signal): it hands the vehicle back in HOLD."""
-        if self._ended is not None and not self._ended.done():
+        if self._ended is None:
+            self.stop_requested = f"stopped:{reason}"  # before the flight began: it will not begin
+        elif not self._ended.done():
             self._ended.set_result(f"stopped:{reason}")
 
     async def _watch(self) -> None:
@@ -101,6 +104,9 @@ class Mission:
     async def run(self) -> FlightResult:
         loop = asyncio.get_running_loop()
         self._ended = loop.create_future()
+        if self.stop_requested is not None:
+            self.result.outcome = self.stop_requested
+            return self.result
         if self.config.slot_log is not None:
             self._slot_log = self.config.slot_log.open("w", encoding="utf-8")
         watcher = asyncio.create_task(self._watch(), name="mode-watch")
