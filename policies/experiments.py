@@ -148,8 +148,11 @@ def claims(results: dict[str, Any], scenario: Scenario) -> list[dict[str, str]]:
             "measured": f"D3QL gain {d:.3f}, Q-learning {q:.3f}: D3QL {ahead:+.1%}",
             "verdict": "holds" if ahead >= 0.10 else "does not hold",
             "reason": "" if ahead >= 0.10 else (
-                "D3QL is ahead, by less: measured by exact gain rather than the paper's running "
-                "average reward, and Q-learning's table here is trained on 64 simulated UAVs at once"),
+                "D3QL is ahead, by less. An untrained Q-table's greedy policy is 'always slowest' "
+                "(unvisited entries tie and break to level 0), which already earns 98.5% of the "
+                "optimal gain here: Q-learning starts there and falls as its γ = 0.9 table fills in "
+                "(Fig. 2), while any γ = 0.9 policy is capped by the γ = 0.9 optimum (97.9% at "
+                "z = 10). Measured by exact gain, not the paper's running average reward"),
         })
     ahead_worst, ahead_best, at = -1.0, -1.0, ""
     for z, row in by_z.items():
