@@ -2,7 +2,7 @@
 
 Reproduces the paper's Fig. 2, Fig. 3 and Fig. 4 (a, b, c) as PNG files and writes `report.md`
 with the paper's claims marked holds / does not hold (see `policies.experiments`). On `paper`
-with the defaults it trains 3 learners × 3 seeds × 6 values of z: about 20 minutes on 2 cores.
+with the defaults it trains 3 learners × 3 seeds × 6 values of z: about 5 minutes on 2 cores.
 """
 
 from __future__ import annotations
