@@ -45,6 +45,33 @@ def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
     takeover_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "pilot_takeover")
     assert last_decided <= takeover_t + 1.0
 
+def test_after_a_takeover_no_setpoint_reaches_the_vehicle_though_the_companion_lives_on(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    mosquitto: MosquittoBroker, tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--keep-collecting"])
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=10, mqtt=mosquitto.url)
+    wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
+    before = mock.status()["setpoints_received"]
+    time.sleep(0.2)
+    assert mock.status()["setpoints_received"] > before + 10  # streaming (≥ 125 Hz of wall time here)
+    assert mock.control({"fault": "pilot_takeover"})["ok"]
+    taken = time.monotonic()
+    counts: list[tuple[float, int]] = []
+    while time.monotonic() - taken < 3.0:
+        counts.append((time.monotonic() - taken, mock.status()["setpoints_received"]))
+        time.sleep(0.05)
+    final = counts[-1][1]
+    stopped_at = next(t for t, n in counts if n == final)
+    # The companion's stream stops at the next snapshot, MAVSDK's own re-sending at the next heartbeat.
+    assert stopped_at < 1.0, counts
+    assert companion.process.poll() is None  # still collecting, commanding nothing
+    companion.terminate()
+    assert companion.wait(timeout=10) == 4
+
+
 def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     mosquitto_factory: Callable[..., MosquittoBroker], tiny_policy: Path,
