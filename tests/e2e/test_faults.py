@@ -203,3 +203,26 @@ def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
         if record["kind"] == "route":
             # The prediction (last energy minus the level's cost) is what the battery really held.
             assert record["energy"] == truth[record["slot"]]["energy_units"]
+
+
+def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    port = free_udp_port()
+    companion = companion_factory(port, tiny_policy)
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
+                                  seed=11)
+    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
+    # Silence for 30 s of world time (6 s of wall time): MAVSDK calls the link lost after 3 s.
+    assert mock.control({"fault": "link_drop", "duration_s": 30.0})["ok"]
+    assert companion.wait(timeout=20) == 3
+    assert companion.summary()["outcome"] == "telemetry_lost"
+    stale = [r for r in companion.slots() if r["kind"] == "no_state"]
+    assert len(stale) == 3 and all(r["faults"] == ["stale"] for r in stale)
+    # The autopilot's own failsafe took the vehicle; the companion never put it back in OFFBOARD (its
+    # one command after, HOLD, is sent into a dead link here and may or may not arrive).
+    wait_until(lambda: bool(mock.events("offboard_lost")), timeout=10, what="the offboard failsafe")
+    lost_t = mock.events("offboard_lost")[0]["t"]
+    after = [e for e in mock.events("mode") if e["t"] > lost_t]
+    assert all(e["to"] in ("POSCTL", "HOLD") for e in after), after
