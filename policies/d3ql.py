@@ -254,7 +254,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     start_iteration = cfg.learning_starts // n
     lr_ratio = cfg.learning_rate_final / cfg.learning_rate
     target_every = max(1, cfg.target_update_interval // n)
-    # Average objective: reward per slot of all experience so far (scaled), the centre ρ̄.
+    # Reward per slot of all experience so far (scaled): the centre ρ̄ of reward centering.
     experience_reward, experience_slots = 0.0, 0
     # Every away period seen so far: how many, and the sums of their discounts and spans.
     away_periods, away_discount_sum, away_span_sum = 0, 0.0, 0.0
