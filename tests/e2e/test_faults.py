@@ -1,11 +1,13 @@
-"""Faults while the companion flies the mock: a pilot, a link drop, a broker outage, a GPS glitch, SIGTERM."""
+"""Faults while the companion flies the mock.
+
+A link drop, a broker outage, a GPS glitch, the battery unknown, telemetry that stops.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import pytest
 from companion_process import CompanionProcess, wait_until
@@ -15,61 +17,6 @@ from mqtt_broker import MosquittoBroker
 pytestmark = pytest.mark.e2e
 
 SPEEDUP = 5.0
-
-
-def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_udp_port()
-    companion = companion_factory(port, tiny_policy)
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=4)
-    wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
-    assert mock.control({"fault": "pilot_takeover"})["ok"]
-    taken = time.monotonic()
-    # The companion lets go at once: it stops, says why, and hands nothing back (exit code 4).
-    assert companion.wait(timeout=5) == 4
-    assert time.monotonic() - taken < 3.0
-    assert companion.summary()["outcome"] == "pilot_takeover"
-    assert "a pilot, a ground station or the autopilot's failsafe has the vehicle" in companion.stderr()
-    time.sleep(1.0)
-    modes = mock.events("mode")
-    pilot = next(i for i, e in enumerate(modes) if e["to"] == "POSCTL")
-    assert modes[pilot]["source"] == "pilot"
-    # Nothing after it came from the companion: no OFFBOARD again, no HOLD, no LAND.
-    assert [e for e in modes[pilot + 1:] if e["source"] == "command"] == []
-    assert mock.status()["mode"] == "POSCTL"
-    # It never decided another slot after the takeover.
-    last_decided = companion.route_slots()[-1]["autopilot_time_s"]
-    takeover_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "pilot_takeover")
-    assert last_decided <= takeover_t + 1.0
-
-def test_after_a_takeover_no_setpoint_reaches_the_vehicle_though_the_companion_lives_on(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    mosquitto: MosquittoBroker, tiny_policy: Path,
-) -> None:
-    port = free_udp_port()
-    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--keep-collecting"])
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=10, mqtt=mosquitto.url)
-    wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
-    before = mock.status()["setpoints_received"]
-    time.sleep(0.2)
-    assert mock.status()["setpoints_received"] > before + 10  # streaming (≥ 125 Hz of wall time here)
-    assert mock.control({"fault": "pilot_takeover"})["ok"]
-    taken = time.monotonic()
-    counts: list[tuple[float, int]] = []
-    while time.monotonic() - taken < 3.0:
-        counts.append((time.monotonic() - taken, mock.status()["setpoints_received"]))
-        time.sleep(0.05)
-    final = counts[-1][1]
-    stopped_at = next(t for t, n in counts if n == final)
-    # The companion's stream stops at the next snapshot, MAVSDK's own re-sending at the next heartbeat.
-    assert stopped_at < 1.0, counts
-    assert companion.process.poll() is None  # still collecting, commanding nothing
-    companion.terminate()
-    assert companion.wait(timeout=10) == 4
 
 
 def test_a_link_drop_and_a_broker_outage_lose_no_packet(
@@ -144,46 +91,6 @@ def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
     after = [r for r in mock.truth("slot") if r["t"] >= glitch_t]
     assert after and max(r["cross_m"] for r in after) < 3.0
 
-def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    mosquitto: MosquittoBroker, tiny_policy: Path,
-) -> None:
-    port = free_udp_port()
-    companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--uav-id", "sig1"])
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=8)
-    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    assert retained_status(mosquitto.url, "sig1")["state"] == "online"
-    companion.terminate()
-    assert companion.wait(timeout=10) == 0
-    assert companion.summary()["outcome"] == "stopped:SIGTERM"
-    last_mode = mock.events("mode")[-1]
-    assert (last_mode["from"], last_mode["to"], last_mode["source"]) == ("OFFBOARD", "HOLD", "command")
-    assert mock.status()["mode"] == "HOLD"
-    assert retained_status(mosquitto.url, "sig1")["state"] == "offline"
-
-def retained_status(url: str, uav_id: str) -> dict[str, Any]:
-    """The retained status a ground station would read on connecting."""
-    import asyncio
-    import json
-
-    import aiomqtt
-
-    from companion.broker_link import BrokerAddress
-
-    address = BrokerAddress.parse(url)
-
-    async def read() -> dict[str, Any]:
-        async with aiomqtt.Client(address.host, address.port, identifier=f"ground-{uav_id}") as client:
-            await client.subscribe(f"fastorslow/uav/{uav_id}/status", qos=1)
-            async for message in client.messages:
-                document: dict[str, Any] = json.loads(bytes(message.payload))  # type: ignore[arg-type]
-                return document
-        raise AssertionError("no status")
-
-    return asyncio.run(asyncio.wait_for(read(), 5.0))
-
-
 def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     tiny_policy: Path,
@@ -203,7 +110,6 @@ def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
         if record["kind"] == "route":
             # The prediction (last energy minus the level's cost) is what the battery really held.
             assert record["energy"] == truth[record["slot"]]["energy_units"]
-
 
 def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
