@@ -15,6 +15,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from policies.air import RouteGeometry
+from policies.scenario import load
+
+# How close to the route's altitude "flying the route" is: well above the height (2 m) at which
+# the companion hands a landing to PX4, so no LAND can be due within a second of world time.
+ROUTE_ALTITUDE_TOLERANCE_M = 1.0
+
 
 def free_udp_port() -> int:
     """A UDP port on 127.0.0.1 that nothing is bound to right now."""
@@ -33,6 +40,7 @@ class MockAutopilot:
         self.log_path = directory / "truth.jsonl"
         self.stderr_path = directory / "mock.stderr"
         self.stdout_path = directory / "mock.stdout"
+        self.scenario = scenario
         self.control_port = free_udp_port()
         links = [connect] if isinstance(connect, str) else connect
         self.args = [sys.executable, "-m", "sitl_mock", "--scenario", scenario, "--speedup", str(speedup),
@@ -78,6 +86,21 @@ class MockAutopilot:
 
     def status(self) -> dict[str, Any]:
         return self.control({"query": "status"})
+
+    def flying_offboard_over_route(self) -> bool:
+        """The true vehicle flies OFFBOARD, armed, at the route's altitude and over the route (within
+        the mock's `over_route_m`), now: a companion flying its slots, not landing, charging or taking
+        off. A fault whose effect needs the companion in control (a link drop tripping the offboard
+        failsafe, a takeover, a glitch seen in a slot) is injected only then."""
+        status = self.status()
+        if status["mode"] != "OFFBOARD" or not status["armed"] or status["landed_state"] != "IN_AIR":
+            return False
+        scenario = load(self.scenario)
+        over_route_m = float(self.truth("start")[0]["over_route_m"])
+        cross_m = RouteGeometry.of(scenario).project(status["north"], status["east"]).cross_m
+        height_m = -float(status["down"])
+        return (cross_m <= over_route_m
+                and abs(height_m - scenario.flight.altitude_m) <= ROUTE_ALTITUDE_TOLERANCE_M)
 
     def truth(self, kind: str | None = None) -> list[dict[str, Any]]:
         """Records of the ground-truth log so far (complete lines only), of one kind if given."""

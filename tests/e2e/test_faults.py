@@ -31,14 +31,20 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=5, mqtt=broker.url)
     wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
-    # The broker goes away for a while, and comes back.
+    # The broker goes away until the outage has cost the nodes a publish (the vehicle may be charging,
+    # drawing nothing, for a while), and comes back.
     broker.stop()
-    time.sleep(1.5)
+    wait_until(lambda: mock.status()["packets_unpublished"] > 0, timeout=30,
+               what="a packet drawn while the broker was down")
     broker.restart()
-    wait_until(lambda: mock.status()["packets_published"] > 0 and len(companion.route_slots()) >= 6,
+    # Enough packets after the outage, while the companion flies its slots: how many a given wall time
+    # brings depends on the load (slots spent charging, in the sparse cell).
+    wait_until(lambda: mock.status()["packets_published"] > 20 and len(companion.route_slots()) >= 6,
                timeout=30, what="packets again after the outage")
-    # The MAVLink link drops for 2 s of world time: the autopilot's offboard failsafe takes the
-    # vehicle (POSCTL); the companion lets go and goes on collecting.
+    # The MAVLink link drops for 2 s of world time while the companion flies the route in OFFBOARD
+    # (not while it lands, charges or takes off: no failsafe would trip then): the autopilot's
+    # offboard failsafe takes the vehicle (POSCTL); the companion lets go and goes on collecting.
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]
     wait_until(lambda: "pilot, a ground station or the autopilot's failsafe" in companion.stderr(),
                timeout=15, what="the companion to let go after the link drop")
@@ -79,6 +85,7 @@ def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=6)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     # The reported position jumps 30 m north for 5 s of world time; the vehicle itself does not move.
     assert mock.control({"fault": "gps_glitch", "north_m": 30.0, "duration_s": 5.0})["ok"]
     assert companion.wait(timeout=10) == 3
@@ -100,6 +107,8 @@ def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=9)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
+    # Blind while flying slots on the route (not while charging, when no slot is decided).
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "battery_unknown", "duration_s": 3.0})["ok"]
     assert companion.wait(timeout=30) == 0, companion.stderr()[-2000:]
     truth = {r["slot"]: r for r in mock.truth("slot")}
@@ -120,7 +129,9 @@ def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=11)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    # Silence for 30 s of world time (6 s of wall time): MAVSDK calls the link lost after 3 s.
+    # Silence, while the companion flies its slots in OFFBOARD, for 30 s of world time (6 s of wall
+    # time): MAVSDK calls the link lost after 3 s.
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 30.0})["ok"]
     assert companion.wait(timeout=20) == 3
     assert companion.summary()["outcome"] == "telemetry_lost"

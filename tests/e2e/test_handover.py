@@ -26,6 +26,8 @@ def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=4)
     wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
+    # The pilot takes a vehicle the companion flies on the route (not one landing or charging).
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "pilot_takeover"})["ok"]
     taken = time.monotonic()
     # The companion lets go at once: it stops, says why, and hands nothing back (exit code 4).
@@ -54,6 +56,9 @@ def test_after_a_takeover_no_setpoint_reaches_the_vehicle_though_the_companion_l
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=10, mqtt=mosquitto.url)
     wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
+    # Streaming is measured, and the pilot takes over, while the companion flies the route in OFFBOARD
+    # (landing and charging it streams nothing).
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     before = mock.status()["setpoints_received"]
     time.sleep(0.2)
     assert mock.status()["setpoints_received"] > before + 10  # streaming (≥ 125 Hz of wall time here)
@@ -81,6 +86,8 @@ def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
                                   seed=8)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
     assert retained_status(mosquitto.url, "sig1")["state"] == "online"
+    # SIGTERM while the companion flies the route in OFFBOARD (on the ground there is nothing to hand back).
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     companion.terminate()
     assert companion.wait(timeout=10) == 0
     assert companion.summary()["outcome"] == "stopped:SIGTERM"

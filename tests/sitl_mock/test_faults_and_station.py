@@ -87,6 +87,11 @@ def test_scheduled_pilot_takeover(mock_autopilot_factory: Callable[..., MockAuto
                                   ground_station: GroundStation) -> None:
     gcs = ground_station
     mock = start_mock(mock_autopilot_factory, gcs, faults=["12:pilot_takeover"])
+    # The schedule runs on world time, the test on the (loaded) wall clock: a 3 m takeoff is over
+    # 2.5 s of world time after arming, which leaves 9.5 (2.4 s of wall time) before the pilot comes;
+    # the default 10 m climb, 7 s, left only 1.2 s of wall time for the test to arm.
+    gcs.conn.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 3.0, M.MAV_PARAM_TYPE_REAL32)
+    gcs.wait("PARAM_VALUE", condition=lambda m: m.param_id == "MIS_TAKEOFF_ALT")
     take_off(gcs)
     gcs.wait_mode(POSCTL, timeout=10)
     event = mock.events("fault")[0]

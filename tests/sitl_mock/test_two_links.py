@@ -55,7 +55,15 @@ async def test_ground_station_takes_over_from_the_companion(
         async for pv in tel.subscribe_position_velocity_ned():
             if math.dist((pv.position.north_m, pv.position.east_m), target) < 0.2:
                 break
-        slot = mock.truth("slot")[-1]
+        # The first slot record after the arrival (the one before may be a second of world time
+        # short of the corner, by how the slots fell on the flight).
+        arrived_s = mock.status()["t"]
+        for _ in range(100):  # 5 s of wall time
+            if slots := [r for r in mock.truth("slot") if r["t"] >= arrived_s]:
+                break
+            await asyncio.sleep(0.05)
+        assert slots, "no slot record after the arrival"
+        slot = slots[0]
         along = RouteGeometry.of(TINY).project(*target).along_m
         assert slot["over_route"] and slot["along_m"] == pytest.approx(along, abs=1.0)
 
