@@ -112,7 +112,20 @@ class Forwarder:
             )
             acked = [stored.id for stored, result in zip(waiting, results, strict=True) if result is None]
             if acked:
-                self.forwarded += await asyncio.to_thread(self.store.mark_forwarded, acked)
+                await self._mark_forwarded(acked)
             for result in results:
                 if isinstance(result, BaseException):
                     raise result
+
+    async def _mark_forwarded(self, ids: list[int]) -> None:
+        # The worker thread commits whatever happens to the task awaiting it: a stop() meanwhile
+        # waits for the commit and counts it, so that `forwarded` is what the store says.
+        marking = asyncio.ensure_future(asyncio.to_thread(self.store.mark_forwarded, ids))
+        try:
+            self.forwarded += await asyncio.shield(marking)
+        except asyncio.CancelledError:
+            try:
+                self.forwarded += await marking
+            except Exception:
+                LOG.exception("forwarder: marking %d forwarded packet(s) failed while stopping", len(ids))
+            raise

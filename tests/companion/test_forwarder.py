@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import aiomqtt
@@ -84,6 +85,36 @@ async def test_forwards_every_stored_packet(
     await ground.stop()
     assert set(ground.seen) == expected(messages)
     assert not [r for r in caplog.records if "pending publish calls" in r.getMessage()]
+
+
+class SlowMarkingStore(PacketStore):
+    """A store whose marking of forwarded packets waits until the test lets it commit."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        self.marking = threading.Event()
+        self.release = threading.Event()
+
+    def mark_forwarded(self, ids: Iterable[int], at: float | None = None) -> int:
+        self.marking.set()
+        self.release.wait(10)
+        return super().mark_forwarded(ids, at)
+
+
+async def test_a_stop_while_the_store_commits_still_counts_what_it_marked(
+    mosquitto: MosquittoBroker, tmp_path: Path
+) -> None:
+    with SlowMarkingStore(tmp_path / "packets.sqlite") as store:
+        fill(store, traffic(10))
+        forwarder = Forwarder(store, mosquitto.url, uav_id="u4", idle_s=0.05)
+        forwarder.start()
+        assert await wait_for(store.marking.is_set, 10)  # acked by the ground broker, being marked
+        stopping = asyncio.create_task(forwarder.stop())
+        await asyncio.sleep(0.1)
+        store.release.set()
+        await stopping
+        assert await wait_for(lambda: store.count_forwarded() == 10, 5)
+        assert forwarder.forwarded == 10
 
 
 async def test_marked_forwarded_only_after_the_puback(mosquitto: MosquittoBroker, tmp_path: Path) -> None:
