@@ -5,11 +5,11 @@ from __future__ import annotations
 import asyncio
 import sys
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import aiomqtt
 from iot_traffic import publish_all, traffic
+from waiting import wait_for
 
 from companion.broker_link import Backoff
 from companion.embedded_broker import EmbeddedBroker
@@ -21,16 +21,6 @@ from sitl_mock.iot_publisher import BrokerAddress as MockBrokerAddress
 from sitl_mock.iot_publisher import IoTPublisher
 
 V311 = aiomqtt.ProtocolVersion.V311
-
-
-async def wait_for(condition: Callable[[], bool], within_s: float) -> bool:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + within_s
-    while not condition():
-        if loop.time() > end:
-            return False
-        await asyncio.sleep(0.02)
-    return True
 
 
 async def test_starts_without_the_entry_point_deprecation_and_delivers_qos1() -> None:

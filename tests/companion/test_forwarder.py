@@ -13,22 +13,13 @@ import aiomqtt
 import pytest
 from iot_traffic import traffic
 from mqtt_broker import MosquittoBroker
+from waiting import wait_for
 
 from companion.broker_link import Backoff
 from companion.forwarder import Forwarder
 from companion.packet_store import PacketStore, Received
 
 V311 = aiomqtt.ProtocolVersion.V311
-
-
-async def wait_for(condition: Callable[[], bool], within_s: float) -> bool:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + within_s
-    while not condition():
-        if loop.time() > end:
-            return False
-        await asyncio.sleep(0.02)
-    return True
 
 
 def fill(store: PacketStore, messages: list[tuple[str, bytes]]) -> None:

@@ -12,20 +12,11 @@ from pathlib import Path
 
 from iot_traffic import packet_payload, packet_topic, publish_all, traffic
 from mqtt_broker import MosquittoBroker
+from waiting import wait_for
 
 from companion.broker_link import Backoff
 from companion.iot_collector import IotCollector
 from companion.packet_store import PacketStore
-
-
-async def wait_for(condition: Callable[[], bool], within_s: float) -> bool:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + within_s
-    while not condition():
-        if loop.time() > end:
-            return False
-        await asyncio.sleep(0.02)
-    return True
 
 
 def quick() -> Backoff:

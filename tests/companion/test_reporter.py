@@ -8,27 +8,17 @@ import json
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import aiomqtt
 from mqtt_broker import MosquittoBroker
+from waiting import wait_for
 
 from companion.broker_link import Backoff
 from companion.reporter import Reporter
 
 V311 = aiomqtt.ProtocolVersion.V311
-
-
-async def wait_for(condition: Callable[[], bool], within_s: float) -> bool:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + within_s
-    while not condition():
-        if loop.time() > end:
-            return False
-        await asyncio.sleep(0.02)
-    return True
 
 
 async def gather_messages(client: aiomqtt.Client, count: int, within_s: float) -> list[tuple[str, Any, bool]]:
