@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING, Any
 from tqdm import tqdm
 
 from policies.artifact import write_artifact
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.commands import Subparsers, emit
+from policies.commands.train import add_output_arguments, add_run_arguments, run_inputs
 from policies.d3ql_config import D3QLConfig
 from policies.evaluation import exact_figures
-from policies.hyperparameters import add_arguments, from_arguments
+from policies.hyperparameters import add_arguments
 
 if TYPE_CHECKING:
     from policies.d3ql import Progress
@@ -25,28 +26,16 @@ def register(subparsers: Subparsers) -> None:
     p = subparsers.add_parser(
         "d3ql", help="deep dueling double Q-learning (paper Algorithm 1)", description=__doc__
     )
-    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
-    p.add_argument("--steps", type=int, required=True, help="environment steps (slots summed over the batch)")
-    p.add_argument("--seed", type=int, required=True, help="seed of simulator, network and exploration")
-    p.add_argument("--out", required=True, metavar="ARTIFACT", help="artifact directory to write")
+    add_run_arguments(p, seed_help="seed of simulator, network and exploration")
     p.add_argument("--report-every", type=int, default=0, metavar="STEPS",
                    help="evaluate the greedy policy exactly every this many steps (default: 50 times a run)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_output_arguments(p)
     add_arguments(p, D3QLConfig)
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    scenario = load_scenario(args.scenario)
-    if args.steps < 1:
-        raise CommandError(f"--steps: expected a positive number of steps, got {args.steps}")
-    try:
-        config = from_arguments(D3QLConfig, args)
-    except (TypeError, ValueError) as exc:
-        raise CommandError(str(exc)) from None
-    if config.n_envs < 1:
-        raise CommandError(f"--n-envs: expected at least 1 environment, got {config.n_envs}")
+    scenario, config = run_inputs(args, D3QLConfig, environments="n_envs")
     report_every = args.report_every or max(config.n_envs, args.steps // 50)
     from policies.d3ql import train  # torch is imported only when a network is trained
 
