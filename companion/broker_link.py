@@ -7,9 +7,12 @@ on their own, so that a broker outage seen by one never stalls the others or the
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import random
 import ssl
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
+from typing import Any
 from urllib.parse import urlsplit
 
 import aiomqtt
@@ -117,3 +120,26 @@ def settle(client: aiomqtt.Client) -> None:
     ended = client._disconnected
     if ended.done() and not ended.cancelled():
         ended.exception()
+
+
+class RunningTask:
+    """A client's connection loop in a task of its own (the collector's, the forwarder's): kept here,
+    so that it is not garbage-collected, started once, and cancelled and awaited on `stop()`."""
+
+    def __init__(self, run: Callable[[], Coroutine[Any, Any, None]], name: str) -> None:
+        self._run = run
+        self.name = name
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self) -> asyncio.Task[None]:
+        """Start the loop inside the running event loop, unless it runs already."""
+        if self._task is None or self._task.done():
+            self._task = asyncio.create_task(self._run(), name=self.name)
+        return self._task
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None

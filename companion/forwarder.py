@@ -12,14 +12,13 @@ companion's store does).
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import logging
 import time
 
 import aiomqtt
 
-from companion.broker_link import Backoff, BrokerAddress, make_client, settle
+from companion.broker_link import Backoff, BrokerAddress, RunningTask, make_client, settle
 from companion.packet_store import PacketStore, StoredPacket
 from companion.reporter import uav_topic
 
@@ -58,23 +57,17 @@ class Forwarder:
         self.forwarded = 0
         self.connections = 0
         self._connected = False
-        self._task: asyncio.Task[None] | None = None
+        self._running = RunningTask(self.run, "forwarder")
 
     @property
     def connected(self) -> bool:
         return self._connected
 
     def start(self) -> asyncio.Task[None]:
-        if self._task is None or self._task.done():
-            self._task = asyncio.create_task(self.run(), name="forwarder")
-        return self._task
+        return self._running.start()
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
+        await self._running.stop()
 
     async def run(self) -> None:
         """Forward until cancelled, reconnecting with backoff while the ground broker is away."""

@@ -15,7 +15,6 @@ drops the connection and reconnects after a backoff; the broker then resends the
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import sqlite3
 import time
@@ -23,7 +22,7 @@ from collections import Counter
 
 import aiomqtt
 
-from companion.broker_link import Backoff, BrokerAddress, make_client, settle
+from companion.broker_link import Backoff, BrokerAddress, RunningTask, make_client, settle
 from companion.packet_store import PacketStore, Received, StoreOutcome
 
 IOT_TOPIC = "fastorslow/iot/#"
@@ -60,7 +59,7 @@ class IotCollector:
         self._quarantined = 0
         self._connections = 0
         self._subscribed = asyncio.Event()
-        self._task: asyncio.Task[None] | None = None
+        self._running = RunningTask(self.run, "iot-collector")
 
     # --- what the slot loop reads ------------------------------------------------------------------
 
@@ -102,16 +101,10 @@ class IotCollector:
 
     def start(self) -> asyncio.Task[None]:
         """Run the collector in a task of its own (kept here, so it is not garbage-collected)."""
-        if self._task is None or self._task.done():
-            self._task = asyncio.create_task(self.run(), name="iot-collector")
-        return self._task
+        return self._running.start()
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
+        await self._running.stop()
 
     async def run(self) -> None:
         """Collect until cancelled, reconnecting with backoff whenever the broker or the store fails."""
