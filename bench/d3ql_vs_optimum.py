@@ -86,8 +86,9 @@ def print_row(row: dict[str, Any]) -> None:
     for name in ("gamma0.9_optimum", "fixed0", "fixed1", "fixed2"):
         if name in row:
             print(f"  {name:<22} {row[name]['value']:>30.4f} {row[name]['gain']:>30.4f}")
-    speeds = [v["steps_per_second"] for key in ("d3ql_discounted", "d3ql_average") for v in row[key]["runs"]]
-    print(f"  d3ql env steps/s: median {sorted(speeds)[len(speeds) // 2]:,.0f}")
+    for key in ("d3ql_discounted", "d3ql_average"):
+        speeds = sorted(v["steps_per_second"] for v in row[key]["runs"])
+        print(f"  {key} env steps/s: median {speeds[len(speeds) // 2]:,.0f}")
 
 
 def fmt(estimate: dict[str, float]) -> str:

@@ -29,7 +29,9 @@ Choices beyond the paper, stated here so a reader can check them:
   unchanged, but keeps the network's outputs near zero instead of near ρ/(1 − γ) ≈ 100·Ω, where
   the gaps between speed levels would drown. (Differential targets `r − ρ·τ + Q̂(s')` with a
   learned ρ were tried first: with a network, ρ and the level of Q drift together and the runs
-  did not settle; see docs/learning.md.)
+  did not settle; see docs/learning.md.) It also takes more gradient steps per slot
+  (`average_updates_per_iteration`, 8 against the discounted mode's 1): the action gaps it must
+  resolve are tenths of a reward unit, and the budget counts slots, not gradient steps.
 - Rewards are divided by `Ω` inside the learner (a policy-invariant rescale that keeps the
   network's outputs near 1).
 - The step size decays geometrically from `learning_rate` to `learning_rate_final` (the paper asks
@@ -241,6 +243,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     A, n = scenario.A, cfg.n_envs
     average = cfg.objective == "average"
     gamma = cfg.average_gamma if average else scenario.gamma
+    updates = cfg.average_updates_per_iteration if average else cfg.updates_per_iteration
     reward_scale = 1.0 / scenario.reward.omega
 
     online = DuelingQNetwork(A, cfg.hidden)
@@ -307,7 +310,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
             fraction = (it - start_iteration) / max(1, iterations - start_iteration)
             for group in optimizer.param_groups:
                 group["lr"] = cfg.learning_rate * lr_ratio**fraction
-            for _ in range(cfg.updates_per_iteration):
+            for _ in range(updates):
                 pooled = (away_discount_sum / away_periods, away_span_sum / away_periods) if (
                     cfg.pool_away_periods and away_periods) else (None, None)
                 _gradient_step(online, target, optimizer, buffer, cfg, center, *pooled)

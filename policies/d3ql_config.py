@@ -42,13 +42,15 @@ class D3QLConfig:
     learning_starts: int = 1_000
     """Environment steps of random flight before the first gradient step."""
     updates_per_iteration: int = 1
-    """Gradient steps per iteration (one iteration advances all `n_envs` environments one slot)."""
+    """Discounted objective: gradient steps per iteration (one iteration: every environment one slot)."""
     center_rewards: bool = True
     """Subtract the reward rate of the experience so far from every slot's reward (policy-invariant)."""
     pool_away_periods: bool = True
     """Value an away period by the mean discount of all those seen (the swap ignores where it began)."""
     average_gamma: float = 0.99
     """Average objective only: the discount standing in for the long-run average (see module doc)."""
+    average_updates_per_iteration: int = 8
+    """Average objective only: gradient steps per iteration (more replay per slot; the budget stays slots)."""
     grad_clip: float = 10.0
     """Maximum gradient norm per step (0: no clipping)."""
     torch_threads: int = 1
