@@ -69,6 +69,7 @@ class MavsdkVehicle:
     def __init__(self) -> None:
         self._mavsdk: Mavsdk | None = None
         self._tasks: list[asyncio.Task[None]] = []
+        self._plugins: list[Any] = []  # destroyed before MAVSDK itself (see close)
         self._latest: Telemetry | None = None
         self._changed = asyncio.Event()
         self._capacity_mah: float | None = None
@@ -98,6 +99,7 @@ class MavsdkVehicle:
         self._offboard = OffboardAsync(system)
         self._param = ParamAsync(system)
         self._direct = MavlinkDirectAsync(system)
+        self._plugins = [self._telemetry, self._action, self._offboard, self._param, self._direct]
         self._watch(self._follow_local_position())
         self._watch(self._follow(self._telemetry.subscribe_battery(), self._on_battery))
         self._watch(self._follow(self._telemetry.subscribe_flight_mode(), self._on_mode))
@@ -287,5 +289,10 @@ class MavsdkVehicle:
                 await task
         self._tasks.clear()
         if self._mavsdk is not None:
+            # Plugins first, here: collected later in an executor thread, a plugin would destroy
+            # itself beside mavsdk.destroy(), and the native library aborts the process.
+            for plugin in self._plugins:
+                plugin.destroy()
+            self._plugins.clear()
             self._mavsdk.destroy()
             self._mavsdk = None

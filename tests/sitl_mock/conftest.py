@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mock_autopilot import MockAutopilot, free_udp_port
-from mock_clients import GroundStation, MavsdkSide
+from mock_clients import GroundStation, MavsdkSide, destroy_mavsdk
 
 
 @pytest.fixture
@@ -30,7 +30,7 @@ async def mavsdk_mock(mock_autopilot_factory: Callable[..., MockAutopilot],
         assert system is not None, f"MAVSDK found no autopilot:\n{mock.stderr()}"
         yield MavsdkSide(mavsdk, system, mock, connection)
     finally:
-        mavsdk.destroy()
+        await destroy_mavsdk(mavsdk)
 
 
 @pytest.fixture

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import os
 import time
 from collections.abc import Callable
@@ -104,3 +105,16 @@ class GroundStation:
 
     def close(self) -> None:
         self.conn.close()
+
+
+async def destroy_mavsdk(mavsdk: Mavsdk) -> None:
+    """Destroy MAVSDK once no plugin can be destroyed beside it.
+
+    A plugin's last reference may sit in a job of the loop's executor (the binding runs its blocking
+    calls there); collected in that worker thread, its __del__ destroys it while `mavsdk.destroy()`
+    runs here, and the native library aborts the whole test process. So the executor's jobs end
+    first, plugins nobody holds are collected here, and only then is MAVSDK destroyed.
+    """
+    await asyncio.get_running_loop().shutdown_default_executor()
+    gc.collect()
+    mavsdk.destroy()

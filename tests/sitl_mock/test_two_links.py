@@ -13,7 +13,7 @@ from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mock_autopilot import MockAutopilot, free_udp_port
-from mock_clients import GroundStation, wait_flight_mode
+from mock_clients import GroundStation, destroy_mavsdk, wait_flight_mode
 from pymavlink import mavutil
 
 from policies.air import RouteGeometry, battery_fraction_per_unit
@@ -77,7 +77,7 @@ async def test_ground_station_takes_over_from_the_companion(
         assert changes[-1]["from"] == "OFFBOARD" and changes[-1]["to"] == "POSCTL"
         assert not mock.events("offboard_lost")
     finally:
-        mavsdk.destroy()
+        await destroy_mavsdk(mavsdk)
     # A slot hovering in the air costs m_0 units, as stated (the ground truth says so too).
     u = battery_fraction_per_unit(TINY)
 
