@@ -41,7 +41,9 @@ class MockAutopilot:
         self.stderr_path = directory / "mock.stderr"
         self.stdout_path = directory / "mock.stdout"
         self.scenario = scenario
-        self.control_port = free_udp_port()
+        # The mock binds its control channel to a port of the kernel's choosing and logs it: a port
+        # probed here could be handed out again, to the next probe (the companion's MAVLink port).
+        self.control_port = 0
         links = [connect] if isinstance(connect, str) else connect
         self.args = [sys.executable, "-m", "sitl_mock", "--scenario", scenario, "--speedup", str(speedup),
                      "--seed", str(seed), "--log", str(self.log_path),
@@ -66,6 +68,11 @@ class MockAutopilot:
             if time.monotonic() > deadline:
                 raise RuntimeError(f"sitl_mock not ready within {timeout} s:\n{self.stderr()}")
             time.sleep(0.05)
+        while not (start := self.truth("start")):
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"sitl_mock logged no start record within {timeout} s:\n{self.stderr()}")
+            time.sleep(0.05)
+        self.control_port = int(start[0]["control_port"])
         return self
 
     @property
