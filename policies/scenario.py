@@ -95,7 +95,7 @@ class Scenario:
     reward: Reward
     charging: Charging
     learning: Learning
-    flight: Flight = field(compare=True)
+    flight: Flight
     source: str = field(default="<memory>", compare=False)
 
     # The paper's symbols, so that model code reads like the paper.
