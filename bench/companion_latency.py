@@ -31,14 +31,14 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from companion.guidance import Guidance, SlotPlan
-from companion.speed_policy import SpeedPolicy
-from companion.state_mapping import StateMapper
-from companion.vehicle import FlightMode, Telemetry
-from policies.artifact import write_artifact
-from policies.model import Model
-from policies.scenario import Scenario, load
-from policies.solver import solve_average
+from companion.flight.guidance import Guidance, SlotPlan
+from companion.flight.speed_policy import SpeedPolicy
+from companion.flight.state_mapping import StateMapper
+from companion.vehicle.interface import FlightMode, Telemetry
+from policies.artifacts.artifact import write_artifact
+from policies.exact.solver import solve_average
+from policies.world.model import Model
+from policies.world.scenario import Scenario, load
 
 
 def percentiles(samples_ns: list[int]) -> tuple[float, float]:
@@ -79,7 +79,7 @@ def bench_decisions(scenario: Scenario, runs: int, calls: int) -> dict[str, tupl
     try:
         import torch
 
-        from policies.d3ql import DuelingQNetwork, normalised_inputs
+        from policies.learn.d3ql import DuelingQNetwork, normalised_inputs
     except ImportError as exc:
         print(f"torch figures skipped: {exc}", file=sys.stderr)
         return out

@@ -19,13 +19,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from policies import d3ql, qlearning
-from policies.baselines import fixed_speed
-from policies.evaluation import exact_figures
-from policies.model import Model
-from policies.scenario import load
-from policies.seed_statistics import bootstrap_iqm
-from policies.solver import solve_average, solve_discounted
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average, solve_discounted
+from policies.learn import d3ql, qlearning
+from policies.study.seed_statistics import bootstrap_iqm
+from policies.world.model import Model
+from policies.world.scenario import load
 
 
 def main() -> None:

@@ -5,7 +5,7 @@
                                           [--sb3-steps 100000] [--d3ql-steps 50000] [--eval-every 2000]
 
 Both learners fly the same world. SB3's DQN is trained on the foundation's Gymnasium environment
-(`policies.gym_env.FastOrSlowEnv`, one slot a step) with the observation scaled to [−1, 1] as
+(`policies.world.gym_env.FastOrSlowEnv`, one slot a step) with the observation scaled to [−1, 1] as
 D3QL's is, the same two hidden layers of 128, the same batch size, step size, replay capacity,
 target interval and ε schedule shape, and γ of the objective (the scenario's 0.9, or 0.99 for the
 average objective); SB3's own default of one gradient step every 4 environment steps (D3QL takes
@@ -30,12 +30,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from policies import d3ql
-from policies.evaluation import exact_figures
-from policies.gym_env import FastOrSlowEnv
-from policies.model import IntArray, Model
-from policies.scenario import Scenario, load
-from policies.solver import solve_average, solve_discounted
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average, solve_discounted
+from policies.learn import d3ql
+from policies.world.gym_env import FastOrSlowEnv
+from policies.world.model import IntArray, Model
+from policies.world.scenario import Scenario, load
 
 
 class ScaledObservation(gym.ObservationWrapper[np.ndarray, np.int64, np.ndarray]):

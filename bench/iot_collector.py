@@ -27,8 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from companion.iot_collector import IotCollector
-from companion.packet_store import PacketStore
+from companion.iot.collector import IotCollector
+from companion.iot.packet_store import PacketStore
 
 PUBLISHER = """
 import asyncio, json, sys, time

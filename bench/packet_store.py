@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from companion.packet_store import PacketStore, Received
+from companion.iot.packet_store import PacketStore, Received
 
 
 def packets(count: int, start: int) -> list[Received]:

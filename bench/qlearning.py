@@ -12,8 +12,8 @@ import argparse
 import statistics
 from argparse import RawDescriptionHelpFormatter as Raw
 
-from policies.qlearning import QLearningConfig, train
-from policies.scenario import load
+from policies.learn.qlearning import QLearningConfig, train
+from policies.world.scenario import load
 
 
 def main() -> None:

@@ -14,9 +14,9 @@ import statistics
 import time
 from argparse import RawDescriptionHelpFormatter as Raw
 
-from policies.baselines import fixed_speed
-from policies.scenario import load
-from policies.simulator import BatchSimulator
+from policies.exact.baselines import fixed_speed
+from policies.world.scenario import load
+from policies.world.simulator import BatchSimulator
 
 
 def steps_per_second(n: int, seconds: float) -> float:

@@ -21,10 +21,10 @@ import time
 from argparse import RawDescriptionHelpFormatter as Raw
 from typing import Any
 
-from policies.evaluation import exact_figures
-from policies.model import Model
-from policies.scenario import Scenario, from_dict, load
-from policies.solver import solve_average, solve_discounted
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average, solve_discounted
+from policies.world.model import Model
+from policies.world.scenario import Scenario, from_dict, load
 
 
 def grown(factor: int) -> Scenario:

@@ -10,16 +10,16 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from companion.broker_link import BrokerUrlError
-from companion.flight_summary import FlightSummary, summarize, table
-from companion.mavsdk_vehicle import MavsdkVehicle
-from companion.mission import FlightConfig, Mission
-from companion.speed_policy import PolicyLoadError, SpeedPolicy
-from companion.vehicle import VehicleError
-from policies.scenario import ScenarioError, load
+from companion.flight.mission import FlightConfig, Mission
+from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
+from companion.iot.broker import BrokerUrlError
+from companion.report.summary import FlightSummary, summarize, table
+from companion.vehicle.interface import VehicleError
+from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
+from policies.world.scenario import ScenarioError, load
 
 if TYPE_CHECKING:
-    from companion.iot_side import IotSide
+    from companion.services import IotSide
 
 log = logging.getLogger("companion")
 
@@ -80,7 +80,7 @@ def _fly(args: argparse.Namespace) -> int:
     try:
         scenario = load(args.scenario)
         policy = SpeedPolicy.load(args.policy, scenario)
-        from companion.broker_link import BrokerAddress
+        from companion.iot.broker import BrokerAddress
 
         for url in (args.mqtt, args.ground_mqtt):
             if url is not None:
@@ -109,8 +109,8 @@ async def fly(
     keep_collecting: bool = False, ground_mqtt: str | None = None,
 ) -> FlightSummary:
     """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
-    from companion.iot_side import IotSide as Side
-    from companion.safety import on_stop_signals
+    from companion.flight.safety import on_stop_signals
+    from companion.services import IotSide as Side
 
     async with Side(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt) as iot:
         mission = await fly_mission(config, connect, iot)
@@ -127,7 +127,7 @@ async def fly(
 
 async def fly_mission(config: FlightConfig, connect: str, iot: IotSide) -> Mission:
     """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome."""
-    from companion.safety import on_stop_signals
+    from companion.flight.safety import on_stop_signals
 
     vehicle = MavsdkVehicle()
     mission = Mission(config, vehicle, iot.reporter, iot.collector)

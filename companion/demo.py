@@ -1,7 +1,7 @@
 """`companion demo`: the mock autopilot, a broker and the companion, flying a few battery cycles.
 
 The mock runs as a subprocess through its own command line (`python -m sitl_mock`), the broker inside
-this process (amqtt, `companion.embedded_broker`) unless `--mqtt` names one, and the companion flies
+this process (amqtt, `companion.iot.embedded_broker`) unless `--mqtt` names one, and the companion flies
 the shipped pretrained policy (or, when none is shipped for the scenario, the exact average-reward
 optimum, solved here and written as an artifact next to the other outputs). The mock's world runs
 `--speedup` times the wall clock; the companion reads that off the autopilot's clock.
@@ -24,10 +24,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from companion.flight_summary import FlightSummary, summarize, table
-from companion.mission import FlightConfig
-from companion.speed_policy import PolicyLoadError, SpeedPolicy
-from policies.scenario import Scenario, ScenarioError, load
+from companion.flight.mission import FlightConfig
+from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
+from companion.report.summary import FlightSummary, summarize, table
+from policies.world.scenario import Scenario, ScenarioError, load
 
 log = logging.getLogger(__name__)
 
@@ -73,9 +73,9 @@ def shipped_policy(scenario: Scenario, out: Path) -> Path:
         log.warning("no pretrained policy at %s", path)
     except (ImportError, AttributeError, FileNotFoundError, KeyError, ValueError) as exc:
         log.warning("no pretrained policy for %s (%s)", scenario.name, exc)
-    from policies.artifact import write_artifact
-    from policies.model import Model
-    from policies.solver import solve_average
+    from policies.artifacts.artifact import write_artifact
+    from policies.exact.solver import solve_average
+    from policies.world.model import Model
 
     log.warning("flying the exact average-reward optimum instead")
     solution = solve_average(Model(scenario))
@@ -128,8 +128,8 @@ class MockProcess:
 async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolicy
                 ) -> tuple[FlightSummary, dict[str, Any]]:
     from companion.cli import fly_mission
-    from companion.embedded_broker import EmbeddedBroker
-    from companion.iot_side import IotSide
+    from companion.iot.embedded_broker import EmbeddedBroker
+    from companion.services import IotSide
 
     out: Path = args.out
     broker: EmbeddedBroker | None = None
@@ -181,9 +181,9 @@ async def _settle(iot: Any, published: int, timeout_s: float = 5.0) -> None:
 
 def _plot(scenario: Scenario, truth: Path, slot_log: Path, target: Path) -> str | None:
     try:
-        from companion.flight_plot import write_flight_plot  # type: ignore[import-not-found, unused-ignore]
+        from companion.report.plot import write_flight_plot  # type: ignore[import-not-found, unused-ignore]
     except ImportError:
-        log.warning("companion.flight_plot is not there yet: no plot")
+        log.warning("companion.report.plot is not there yet: no plot")
         return None
     try:
         return str(write_flight_plot(scenario, truth, slot_log, target))

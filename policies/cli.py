@@ -13,10 +13,10 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from policies.artifact import ArtifactError
+from policies.artifacts.artifact import ArtifactError
 from policies.commands import CommandError
-from policies.flights import PolicyError
-from policies.scenario import ScenarioError
+from policies.exact.policy_check import PolicyError
+from policies.world.scenario import ScenarioError
 
 COMMANDS = (
     "policies.commands.solve",

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from policies.air import RouteGeometry, energy_units, global_location
-from policies.scenario import Scenario
+from policies.world.route import RouteGeometry, energy_units, global_location
+from policies.world.scenario import Scenario
 from sitl_mock.battery import Battery
 from sitl_mock.clock import WorldClock
 from sitl_mock.commands import ACCEPTED, execute

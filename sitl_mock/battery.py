@@ -1,6 +1,6 @@
 """The battery, drained by the scenario's energy model.
 
-The usable part (1 − battery_reserve) of the battery holds E energy units (policies.air). A slot of
+The usable part (1 − battery_reserve) of the battery holds E energy units (policies.world.route). A slot of
 `slot_s` seconds flown at speed level a (v_a m/s) costs m_a units. Between and beyond the levels the
 cost per slot is piecewise linear in the vehicle's 3-D speed through the points (v_a, m_a); below
 the slowest level, hovering included, it costs as the slowest level (m_0 per slot). Climbing and
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 from itertools import pairwise
 
-from policies.air import battery_fraction_per_unit
-from policies.scenario import Scenario
+from policies.world.route import battery_fraction_per_unit
+from policies.world.scenario import Scenario
 
 CELL_EMPTY_V = 3.5
 CELL_FULL_V = 4.15

@@ -11,7 +11,7 @@ import signal
 import sys
 from pathlib import Path
 
-from policies.scenario import ScenarioError, load
+from policies.world.scenario import ScenarioError, load
 from sitl_mock.autopilot import DEFAULT_OVER_ROUTE_M, Autopilot, MockConfig
 from sitl_mock.faults import FaultError, parse_schedule_entry
 

@@ -11,7 +11,7 @@ import json
 import random
 from dataclasses import dataclass
 
-from policies.scenario import Scenario
+from policies.world.scenario import Scenario
 
 SCHEMA = "fast-or-slow/iot-packet/1"
 

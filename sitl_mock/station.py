@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import random
 
-from policies.scenario import Scenario
+from policies.world.scenario import Scenario
 
 DOCK_RADIUS_M = 2.0
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from policies.scenario import Scenario
+from policies.world.scenario import Scenario
 from sitl_mock.battery import Battery
 from sitl_mock.clock import WorldClock
 from sitl_mock.faults import FaultEffects

@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from policies.air import RouteGeometry
-from policies.scenario import load
+from policies.world.route import RouteGeometry
+from policies.world.scenario import load
 
 # How close to the route's altitude "flying the route" is: well above the height (2 m) at which
 # the companion hands a landing to PX4, so no LAND can be due within a second of world time.

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any, TypeAlias
 
-from policies.scenario import Scenario, load
+from policies.world.scenario import Scenario, load
 
 Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
 

@@ -12,8 +12,8 @@ import sys
 from typing import Any
 
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
-from policies.compare import AGENTS, compare
-from policies.evaluation import Figures
+from policies.exact.evaluation import Figures
+from policies.study.compare import AGENTS, compare
 
 
 def register(subparsers: Subparsers) -> None:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from policies.artifact import read_artifact
-from policies.baselines import fixed_speed
+from policies.artifacts.artifact import read_artifact
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
-from policies.evaluation import exact_figures, monte_carlo
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import exact_figures, monte_carlo
 
 
 def register(subparsers: Subparsers) -> None:

@@ -1,7 +1,7 @@
 """`policies experiments --out DIR [--scenario paper] [--seeds 3] [--steps 50000] [--z 5 10 ...]`.
 
 Reproduces the paper's Fig. 2, Fig. 3 and Fig. 4 (a, b, c) as PNG files and writes `report.md`
-with the paper's claims marked holds / does not hold (see `policies.experiments`). On `paper`
+with the paper's claims marked holds / does not hold (see `policies.study.experiments`). On `paper`
 with the defaults it trains 3 learners × 3 seeds × 6 values of z: about 5 minutes on 2 cores.
 """
 
@@ -29,7 +29,7 @@ def register(subparsers: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from policies import experiments  # trains networks: imports torch
+    from policies.study import experiments  # trains networks: imports torch
 
     scenario = load_scenario(args.scenario)
     if args.seeds < 1 or args.steps < 1:

@@ -13,13 +13,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from policies.artifact import PolicyArtifact, read_artifact
+from policies.artifacts.artifact import PolicyArtifact, read_artifact
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
 
 EXPORT_FORMATS: dict[str, str] = {
-    "table": "policies.table:write_table",
-    "torchscript": "policies.torch_export:write_torchscript",
-    "onnx": "policies.torch_export:write_onnx",
+    "table": "policies.artifacts.table:write_table",
+    "torchscript": "policies.artifacts.torch_export:write_torchscript",
+    "onnx": "policies.artifacts.torch_export:write_onnx",
 }
 
 

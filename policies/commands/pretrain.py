@@ -14,13 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from policies import pretrained
-from policies.artifact import write_artifact
+from policies.artifacts.artifact import write_artifact
 from policies.commands import CommandError, Subparsers, emit
-from policies.d3ql_config import D3QLConfig, Objective
-from policies.evaluation import exact_figures
-from policies.model import Model
-from policies.scenario import load
-from policies.solver import solve_average, solve_discounted
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average, solve_discounted
+from policies.learn.d3ql_config import D3QLConfig, Objective
+from policies.world.model import Model
+from policies.world.scenario import load
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ def register(subparsers: Subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.out.parent.is_dir():
         raise CommandError(f"--out {args.out}: directory {args.out.parent} does not exist")
-    from policies.d3ql import train  # torch is imported only when a network is trained
+    from policies.learn.d3ql import train  # torch is imported only when a network is trained
 
     summary: dict[str, Any] = {}
     for entry in SHIPPED:

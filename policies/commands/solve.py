@@ -6,10 +6,10 @@ import argparse
 import time
 from typing import Any
 
-from policies.artifact import write_artifact
+from policies.artifacts.artifact import write_artifact
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
-from policies.evaluation import exact_figures, model_of
-from policies.solver import solve_average, solve_discounted
+from policies.exact.evaluation import exact_figures, model_of
+from policies.exact.solver import solve_average, solve_discounted
 
 
 def register(subparsers: Subparsers) -> None:

@@ -11,8 +11,8 @@ import importlib
 from typing import TypeVar
 
 from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario
-from policies.hyperparameters import flag, from_arguments
-from policies.scenario import Scenario
+from policies.learn.hyperparameters import flag, from_arguments
+from policies.world.scenario import Scenario
 
 T = TypeVar("T")
 

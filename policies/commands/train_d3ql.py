@@ -11,15 +11,15 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
-from policies.artifact import write_artifact
+from policies.artifacts.artifact import write_artifact
 from policies.commands import Subparsers, emit
 from policies.commands.train import add_output_arguments, add_run_arguments, run_inputs
-from policies.d3ql_config import D3QLConfig
-from policies.evaluation import exact_figures
-from policies.hyperparameters import add_arguments
+from policies.exact.evaluation import exact_figures
+from policies.learn.d3ql_config import D3QLConfig
+from policies.learn.hyperparameters import add_arguments
 
 if TYPE_CHECKING:
-    from policies.d3ql import Progress
+    from policies.learn.d3ql import Progress
 
 
 def register(subparsers: Subparsers) -> None:
@@ -37,7 +37,7 @@ def register(subparsers: Subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     scenario, config = run_inputs(args, D3QLConfig, environments="n_envs")
     report_every = args.report_every or max(config.n_envs, args.steps // 50)
-    from policies.d3ql import train  # torch is imported only when a network is trained
+    from policies.learn.d3ql import train  # torch is imported only when a network is trained
 
     bar = tqdm(total=args.steps, unit="step", unit_scale=True, disable=args.no_progress, desc="d3ql")
 

@@ -6,11 +6,11 @@ import argparse
 import dataclasses
 from typing import Any
 
-from policies.artifact import write_artifact
+from policies.artifacts.artifact import write_artifact
 from policies.commands import Subparsers, emit
 from policies.commands.train import add_output_arguments, add_run_arguments, run_inputs
-from policies.hyperparameters import add_arguments
-from policies.qlearning import QLearningConfig, train
+from policies.learn.hyperparameters import add_arguments
+from policies.learn.qlearning import QLearningConfig, train
 
 
 def register(subparsers: Subparsers) -> None:

@@ -7,7 +7,7 @@ import json
 
 import aiomqtt
 
-from companion.broker_link import settle
+from companion.iot.broker import settle
 
 
 def packet_topic(cell: int, node_index: int) -> str:

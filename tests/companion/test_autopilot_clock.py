@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from companion.autopilot_clock import AutopilotClock
+from companion.vehicle.clock import AutopilotClock
 
 
 def test_the_rate_is_measured_from_the_telemetry_stamps() -> None:

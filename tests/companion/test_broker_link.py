@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from companion.broker_link import Backoff, BrokerAddress, BrokerUrlError
-from companion.reporter import check_uav_id
+from companion.iot.broker import Backoff, BrokerAddress, BrokerUrlError
+from companion.report.reporter import check_uav_id
 
 
 @pytest.mark.parametrize(("url", "address"), [

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from companion.cli import main
-from policies.artifact import write_artifact
-from policies.baselines import fixed_speed
-from policies.scenario import load
+from policies.artifacts.artifact import write_artifact
+from policies.exact.baselines import fixed_speed
+from policies.world.scenario import load
 
 
 @pytest.fixture

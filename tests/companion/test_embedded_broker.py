@@ -11,11 +11,11 @@ import aiomqtt
 from iot_traffic import publish_all, traffic
 from waiting import wait_for
 
-from companion.broker_link import Backoff
-from companion.embedded_broker import EmbeddedBroker
-from companion.iot_collector import IotCollector
-from companion.packet_store import PacketStore
-from companion.reporter import Reporter
+from companion.iot.broker import Backoff
+from companion.iot.collector import IotCollector
+from companion.iot.embedded_broker import EmbeddedBroker
+from companion.iot.packet_store import PacketStore
+from companion.report.reporter import Reporter
 from sitl_mock.iot import Packet
 from sitl_mock.iot_publisher import BrokerAddress as MockBrokerAddress
 from sitl_mock.iot_publisher import IoTPublisher
@@ -103,7 +103,7 @@ async def test_last_will_through_the_embedded_broker() -> None:
     """The demo's broker also says offline for a companion that dies without a word."""
     script = (
         "import asyncio, sys\n"
-        "from companion.reporter import Reporter\n"
+        "from companion.report.reporter import Reporter\n"
         "async def main():\n"
         "    reporter = Reporter(sys.argv[1], uav_id='gone')\n"
         "    reporter.online()\n"

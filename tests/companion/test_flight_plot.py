@@ -8,14 +8,14 @@ from typing import Any
 
 import pytest
 
-from companion.flight_plot import (
+from companion.report.plot import (
     FlightLogError,
     main,
     read_slot_log,
     read_truth_log,
     write_flight_plot,
 )
-from policies.scenario import load
+from policies.world.scenario import load
 
 TINY = load("tiny")  # square route 10 m × 10 m, station at (5, 5), E = 12
 

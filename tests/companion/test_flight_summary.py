@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from companion.flight_record import FlightResult, SlotRecord
-from companion.flight_summary import summarize
-from companion.setpoint_stream import StreamFigures
-from companion.speed_policy import SpeedPolicy
-from policies.baselines import fixed_speed
-from policies.evaluation import exact_figures
-from policies.scenario import load
+from companion.flight.record import FlightResult, SlotRecord
+from companion.flight.setpoint_stream import StreamFigures
+from companion.flight.speed_policy import SpeedPolicy
+from companion.report.summary import summarize
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import exact_figures
+from policies.world.scenario import load
 
 TINY = load("tiny")  # Ω 5, w1 1, w2 0.5; costs 1, 2
 

@@ -15,9 +15,9 @@ from iot_traffic import traffic
 from mqtt_broker import MosquittoBroker
 from waiting import wait_for
 
-from companion.broker_link import Backoff
-from companion.forwarder import Forwarder
-from companion.packet_store import PacketStore, Received
+from companion.iot.broker import Backoff
+from companion.iot.forwarder import Forwarder
+from companion.iot.packet_store import PacketStore, Received
 
 V311 = aiomqtt.ProtocolVersion.V311
 

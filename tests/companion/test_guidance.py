@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from companion.guidance import MAX_VERTICAL_MPS, Guidance, Limits, Setpoint, SlotPlan, clamp
-from policies.scenario import load
+from companion.flight.guidance import MAX_VERTICAL_MPS, Guidance, Limits, Setpoint, SlotPlan, clamp
+from policies.world.scenario import load
 
 PAPER = load("paper")  # square of 60 m sides, flown north first; speeds 5, 10, 15; altitude 20 m
 

@@ -14,9 +14,9 @@ from iot_traffic import packet_payload, packet_topic, publish_all, traffic
 from mqtt_broker import MosquittoBroker
 from waiting import wait_for
 
-from companion.broker_link import Backoff
-from companion.iot_collector import IotCollector
-from companion.packet_store import PacketStore
+from companion.iot.broker import Backoff
+from companion.iot.collector import IotCollector
+from companion.iot.packet_store import PacketStore
 
 
 def quick() -> Backoff:
@@ -135,9 +135,9 @@ async def test_no_packet_lost_when_the_broker_restarts_mid_stream(
 
 COLLECTOR_SCRIPT = """
 import asyncio, sys
-from companion.broker_link import Backoff
-from companion.iot_collector import IotCollector
-from companion.packet_store import PacketStore
+from companion.iot.broker import Backoff
+from companion.iot.collector import IotCollector
+from companion.iot.packet_store import PacketStore
 
 async def main() -> None:
     store = PacketStore(sys.argv[2])

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from iot_traffic import packet_payload, packet_topic, traffic
 
-from companion.packet_store import (
+from companion.iot.packet_store import (
     MalformedPacketError,
     PacketStore,
     PacketStoreError,

@@ -15,8 +15,8 @@ import aiomqtt
 from mqtt_broker import MosquittoBroker
 from waiting import wait_for
 
-from companion.broker_link import Backoff
-from companion.reporter import Reporter
+from companion.iot.broker import Backoff
+from companion.report.reporter import Reporter
 
 V311 = aiomqtt.ProtocolVersion.V311
 
@@ -69,7 +69,7 @@ async def test_online_slots_events_and_a_clean_offline(mosquitto: MosquittoBroke
 
 REPORTER_SCRIPT = """
 import asyncio, sys
-from companion.reporter import Reporter
+from companion.report.reporter import Reporter
 
 async def main() -> None:
     reporter = Reporter(sys.argv[1], uav_id="lwt", keepalive=5)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from companion.return_to_charge import Do, Observation, Phase, ReturnToCharge, RoutePoint
-from policies.scenario import load
+from companion.flight.return_to_charge import Do, Observation, Phase, ReturnToCharge, RoutePoint
+from policies.world.scenario import load
 
 TINY = load("tiny")  # station at (5, 5), altitude 10 m
 LEFT = RoutePoint(global_location=3, along_m=17.5, north_m=10.0, east_m=7.5)

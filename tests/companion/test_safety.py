@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from companion.safety import Authority
-from companion.vehicle import FlightMode
+from companion.flight.safety import Authority
+from companion.vehicle.interface import FlightMode
 
 
 def test_entering_offboard_then_a_pilot_switch_is_a_takeover() -> None:

@@ -10,11 +10,11 @@ import asyncio
 import time
 from collections.abc import AsyncIterator
 
-from companion.autopilot_clock import AutopilotClock
-from companion.guidance import Setpoint
-from companion.safety import Authority
-from companion.setpoint_stream import SetpointStream
-from companion.vehicle import FlightMode, Telemetry
+from companion.flight.guidance import Setpoint
+from companion.flight.safety import Authority
+from companion.flight.setpoint_stream import SetpointStream
+from companion.vehicle.clock import AutopilotClock
+from companion.vehicle.interface import FlightMode, Telemetry
 
 
 class RecordingVehicle:

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.speed_policy import PolicyLoadError, SpeedPolicy
-from policies.artifact import read_artifact, write_artifact
-from policies.baselines import fixed_speed
-from policies.scenario import load
-from policies.table import write_table
+from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
+from policies.artifacts.artifact import read_artifact, write_artifact
+from policies.artifacts.table import write_table
+from policies.exact.baselines import fixed_speed
+from policies.world.scenario import load
 
 TINY = load("tiny")
 

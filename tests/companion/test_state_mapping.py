@@ -7,10 +7,10 @@ from dataclasses import replace
 
 import pytest
 
-from companion.state_mapping import StateMapper, TelemetryFault, energy_from_battery
-from companion.vehicle import FlightMode, Telemetry
-from policies.air import battery_fraction_per_unit
-from policies.scenario import load
+from companion.flight.state_mapping import StateMapper, TelemetryFault, energy_from_battery
+from companion.vehicle.interface import FlightMode, Telemetry
+from policies.world.route import battery_fraction_per_unit
+from policies.world.scenario import load
 
 TINY = load("tiny")  # square 10 m × 10 m, 2 cells of 4 locations of 5 m; E = 12, reserve 0.25
 

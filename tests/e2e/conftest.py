@@ -13,10 +13,10 @@ from typing import Any
 import pytest
 from companion_process import CompanionProcess
 
-from policies.artifact import write_artifact
-from policies.model import Model
-from policies.scenario import load
-from policies.solver import solve_average
+from policies.artifacts.artifact import write_artifact
+from policies.exact.solver import solve_average
+from policies.world.model import Model
+from policies.world.scenario import load
 
 
 @pytest.fixture(scope="session")

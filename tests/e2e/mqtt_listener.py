@@ -10,7 +10,7 @@ from typing import Any
 
 import aiomqtt
 
-from companion.broker_link import BrokerAddress
+from companion.iot.broker import BrokerAddress
 
 
 class MqttListener:

@@ -14,8 +14,8 @@ from mock_autopilot import MockAutopilot, free_udp_port
 from mqtt_broker import MosquittoBroker
 from mqtt_listener import MqttListener
 
-from policies.air import RouteGeometry, global_location
-from policies.scenario import load
+from policies.world.route import RouteGeometry, global_location
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.e2e
 

@@ -69,7 +69,7 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     assert stored_rows(store) == published["packets_published"]
 
 def stored_rows(store: Path, *, forwarded: bool = False) -> int:
-    from companion.packet_store import PacketStore
+    from companion.iot.packet_store import PacketStore
 
     if not store.exists():
         return 0

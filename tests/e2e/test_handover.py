@@ -103,7 +103,7 @@ def retained_status(url: str, uav_id: str) -> dict[str, Any]:
 
     import aiomqtt
 
-    from companion.broker_link import BrokerAddress
+    from companion.iot.broker import BrokerAddress
 
     address = BrokerAddress.parse(url)
 

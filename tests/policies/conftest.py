@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from policies.model import FloatArray, IntArray, Model
-from policies.scenario import Scenario, from_dict, load
+from policies.world.model import FloatArray, IntArray, Model
+from policies.world.scenario import Scenario, from_dict, load
 
 
 def micro_dict(**changes: Any) -> dict[str, Any]:
@@ -64,7 +64,7 @@ def tiny() -> Scenario:
 
 
 def dense_chain(model: Model, policy: IntArray) -> tuple[FloatArray, FloatArray]:
-    """The policy's Markov chain written out state by state, independently of `policies.flights`.
+    """The policy's Markov chain written out state by state, independently of `policies.exact.policy_check`.
 
     Returns the transition matrix P (n, n) and the expected reward r (n,).
     """

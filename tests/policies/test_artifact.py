@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from policies.artifact import FORMAT, ArtifactError, read_artifact, sha256_of, write_artifact
-from policies.baselines import fixed_speed
-from policies.evaluation import exact_figures
+from policies.artifacts.artifact import FORMAT, ArtifactError, read_artifact, sha256_of, write_artifact
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import exact_figures
 
 
 def write(path, scenario, **kw):
@@ -129,7 +129,7 @@ def test_refuses_to_write_a_bad_policy(tmp_path, tiny):
 
 def test_pretrained_paths_and_every_shipped_artifact_reads_against_its_scenario():
     from policies import pretrained
-    from policies.scenario import load
+    from policies.world.scenario import load
 
     assert pretrained.path("paper").name == "paper-d3ql-average"
     assert pretrained.path("tiny", "qlearning", "discounted").name == "tiny-qlearning-discounted"

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from policies.artifact import read_artifact
-from policies.baselines import fixed_speed
+from policies.artifacts.artifact import read_artifact
 from policies.cli import main
-from policies.evaluation import exact_figures, model_of
-from policies.scenario import SHIPPED_DIR
-from policies.solver import solve_average
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import exact_figures, model_of
+from policies.exact.solver import solve_average
+from policies.world.scenario import SHIPPED_DIR
 
 
 def run_json(capsys, *argv):

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from policies.cli import main
-from policies.seed_statistics import bootstrap_iqm, iqm
+from policies.study.seed_statistics import bootstrap_iqm, iqm
 
 
 def test_iqm_drops_the_outer_quarters():

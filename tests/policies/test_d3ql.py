@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from policies import d3ql
-from policies.evaluation import exact_figures
-from policies.model import Model
-from policies.solver import solve_average, solve_discounted
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average, solve_discounted
+from policies.learn import d3ql
+from policies.world.model import Model
 
 
 def test_dueling_head_subtracts_the_mean_advantage():

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from policies import d3ql
-from policies.artifact import read_artifact, write_artifact
-from policies.baselines import fixed_speed
+from policies.artifacts.artifact import read_artifact, write_artifact
+from policies.artifacts.table_policy import TableError, TablePolicy
 from policies.cli import main
-from policies.table_policy import TableError, TablePolicy
+from policies.exact.baselines import fixed_speed
+from policies.learn import d3ql
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,7 @@ def test_table_round_trip_with_numpy_alone(artifact, tmp_path, tiny):
 @pytest.mark.parametrize(
     "code",
     [
-        "import sys, policies.table_policy; sys.exit('torch' in sys.modules)",
+        "import sys, policies.artifacts.table_policy; sys.exit('torch' in sys.modules)",
         # The command line offers every D3QL flag without loading torch (a table export never does).
         "import sys, policies.cli; policies.cli.build_parser(); sys.exit('torch' in sys.modules)",
     ],

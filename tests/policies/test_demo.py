@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from policies.demo import main
+from policies.study.demo import main
 
 
 def test_demo_prints_every_policy_against_the_optimum(capsys):

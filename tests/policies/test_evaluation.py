@@ -7,10 +7,10 @@ import itertools
 import numpy as np
 import pytest
 
-from policies.baselines import fixed_speed
-from policies.evaluation import discounted_values, exact_figures, monte_carlo
-from policies.flights import PolicyError
-from policies.model import Model
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import discounted_values, exact_figures, monte_carlo
+from policies.exact.policy_check import PolicyError
+from policies.world.model import Model
 
 
 def all_policies(model: Model) -> list[np.ndarray]:

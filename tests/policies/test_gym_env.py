@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from policies.baselines import fixed_speed
-from policies.evaluation import exact_figures
-from policies.gym_env import ENV_ID, FastOrSlowEnv
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import exact_figures
+from policies.world.gym_env import ENV_ID, FastOrSlowEnv
 
 
 @pytest.mark.parametrize("name", ["tiny", "paper"])

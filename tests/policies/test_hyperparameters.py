@@ -6,8 +6,8 @@ import argparse
 
 import pytest
 
-from policies.hyperparameters import add_arguments, field_docs, from_arguments
-from policies.qlearning import QLearningConfig
+from policies.learn.hyperparameters import add_arguments, field_docs, from_arguments
+from policies.learn.qlearning import QLearningConfig
 
 
 def parser() -> argparse.ArgumentParser:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies.model import CHARGING_ENERGY, Model
+from policies.world.model import CHARGING_ENERGY, Model
 
 
 def test_sizes_and_indexing_of_micro(micro):

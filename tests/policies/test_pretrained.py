@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies import d3ql, pretrained
-from policies.artifact import read_artifact
+from policies import pretrained
+from policies.artifacts.artifact import read_artifact
 from policies.commands.pretrain import SHIPPED
-from policies.model import Model
-from policies.scenario import load
-from policies.solver import solve_average
+from policies.exact.solver import solve_average
+from policies.learn import d3ql
+from policies.world.model import Model
+from policies.world.scenario import load
 
 
 @pytest.mark.parametrize("entry", SHIPPED, ids=lambda e: e.name)

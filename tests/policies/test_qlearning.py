@@ -7,11 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from policies.evaluation import exact_figures
-from policies.hyperparameters import field_docs
-from policies.model import Model
-from policies.qlearning import QLearningConfig, epsilon_at, train
-from policies.solver import solve_discounted
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_discounted
+from policies.learn.hyperparameters import field_docs
+from policies.learn.qlearning import QLearningConfig, epsilon_at, train
+from policies.world.model import Model
 
 # A per-pair schedule meeting the paper's conditions (Σβ = ∞, Σβ² < ∞): it lets the estimates
 # settle closer than a constant β = 0.1 can, on a world whose actions differ by 0.05 in places.

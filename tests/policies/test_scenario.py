@@ -7,7 +7,7 @@ import tomllib
 
 import pytest
 
-from policies.scenario import SHIPPED_DIR, ScenarioError, from_dict, load, shipped
+from policies.world.scenario import SHIPPED_DIR, ScenarioError, from_dict, load, shipped
 
 PAPER_TEXT = (SHIPPED_DIR / "paper.toml").read_text()
 

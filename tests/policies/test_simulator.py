@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies.baselines import fixed_speed
-from policies.model import Model
-from policies.simulator import BatchSimulator
+from policies.exact.baselines import fixed_speed
+from policies.world.model import Model
+from policies.world.simulator import BatchSimulator
 
 
 def test_every_step_follows_the_models_transitions(tiny):

@@ -7,16 +7,16 @@ import itertools
 import numpy as np
 import pytest
 
-from policies.baselines import fixed_speed
-from policies.evaluation import discounted_values, exact_figures
-from policies.model import Model
-from policies.solver import (
+from policies.exact.baselines import fixed_speed
+from policies.exact.evaluation import discounted_values, exact_figures
+from policies.exact.solver import (
     evaluate_average,
     relative_value_iteration,
     solve_average,
     solve_discounted,
     value_iteration,
 )
+from policies.world.model import Model
 
 
 def every_policy(model: Model):

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 
-from policies import d3ql
-from policies.artifact import read_artifact
+from policies.artifacts.artifact import read_artifact
 from policies.cli import main
+from policies.learn import d3ql
 
 
 def test_train_writes_an_artifact_with_weights_and_every_hyperparameter(tmp_path, capsys, tiny):

@@ -14,7 +14,7 @@ from mock_clients import GroundStation, MavsdkSide
 from pymavlink import mavutil
 from test_ground_station import AUTO, HOLD, POSCTL, start_mock, take_off
 
-from policies.scenario import load
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink

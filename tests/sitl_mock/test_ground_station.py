@@ -12,7 +12,7 @@ from mock_autopilot import MockAutopilot
 from mock_clients import GroundStation
 from pymavlink import mavutil
 
-from policies.scenario import load
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink

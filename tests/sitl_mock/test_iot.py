@@ -16,7 +16,7 @@ from mqtt_broker import MosquittoBroker
 from pymavlink import mavutil
 from test_ground_station import OFFBOARD, start_mock, take_off
 
-from policies.scenario import load
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink

@@ -13,8 +13,8 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, OffboardError, Veloci
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 from mock_clients import MavsdkSide
 
-from policies.air import battery_fraction_per_unit
-from policies.scenario import load
+from policies.world.route import battery_fraction_per_unit
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 SPEEDUP = 5.0

@@ -8,8 +8,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from policies.air import battery_fraction_per_unit, energy_units
-from policies.scenario import load
+from policies.world.route import battery_fraction_per_unit, energy_units
+from policies.world.scenario import load
 from sitl_mock.battery import Battery, units_per_slot
 from sitl_mock.faults import FaultError, parse_request, parse_schedule_entry
 from sitl_mock.iot import IoTNodes

@@ -16,8 +16,8 @@ from mock_autopilot import MockAutopilot, free_udp_port
 from mock_clients import GroundStation, destroy_mavsdk, wait_flight_mode
 from pymavlink import mavutil
 
-from policies.air import RouteGeometry, battery_fraction_per_unit
-from policies.scenario import load
+from policies.world.route import RouteGeometry, battery_fraction_per_unit
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
 M = mavutil.mavlink

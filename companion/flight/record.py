@@ -1,0 +1,67 @@
+"""What a flight leaves behind and whom it tells: slot records, the result, the reporting interfaces."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from companion.flight.setpoint_stream import StreamFigures
+
+log = logging.getLogger(__name__)
+
+
+class Reporting(Protocol):
+    """What the flight tells the world (MQTT in `companion.report.reporter`); must never block the flight."""
+
+    def slot(self, report: dict[str, Any]) -> None: ...
+
+    def event(self, kind: str, details: dict[str, Any]) -> None: ...
+
+
+class PacketCounting(Protocol):
+    def packets_in_slot(self, slot: int) -> int: ...
+
+    def stored_count(self) -> int: ...
+
+
+class LogReporting:
+    """Reporting into Python logging only (no broker)."""
+
+    def slot(self, report: dict[str, Any]) -> None:
+        log.debug("slot %s", report)
+
+    def event(self, kind: str, details: dict[str, Any]) -> None:
+        log.info("event %s %s", kind, details)
+
+
+@dataclass(frozen=True)
+class SlotRecord:
+    """One slot as the companion saw and flew it."""
+
+    slot: int
+    autopilot_time_s: float
+    kind: str
+    """"route" (a decision was taken), "depleted" (e = 0: leaving), "away" (charging, transit), "no_state"."""
+    global_location: int | None = None
+    cell: int | None = None
+    location: int | None = None
+    energy: int | None = None
+    speed_level: int | None = None
+    along_m: float | None = None
+    cross_m: float | None = None
+    faults: tuple[str, ...] = ()
+
+
+@dataclass
+class FlightResult:
+    outcome: str
+    """"done", "pilot_takeover", "stopped:<signal>", "telemetry_lost" or "vehicle_error: ..."."""
+    records: list[SlotRecord] = field(default_factory=list)
+    away_slots: list[int] = field(default_factory=list)
+    """Per charge: slots from the depleted slot (included) to resumption on the route."""
+    charges: int = 0
+    stream: StreamFigures | None = None
+    first_slot: int | None = None
+    end_slot: int | None = None
+    """The slot at which the flight ended (not flown)."""

@@ -1,0 +1,120 @@
+"""Streams velocity setpoints continuously, whatever the slot loop is doing.
+
+The slot loop decides once a slot *what* to fly (a `steer` function of the newest telemetry); this
+task turns it into a setpoint at a steady rate. PX4 leaves OFFBOARD when setpoints stop for
+COM_OF_LOSS_T (1 s of the autopilot's time), so the rate is set in autopilot time: 25 Hz of it, which
+is more on the wall clock when the mock runs faster than real time (capped, to spare the CPU).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from companion.flight.guidance import Setpoint
+from companion.flight.safety import Authority
+from companion.vehicle.clock import AutopilotClock
+from companion.vehicle.interface import Telemetry, Vehicle, VehicleError
+
+log = logging.getLogger(__name__)
+
+AUTOPILOT_HZ = 25.0
+MAX_WALL_HZ = 250.0
+MIN_WALL_HZ = 25.0
+
+Steer = Callable[[Telemetry], Setpoint]
+
+
+@dataclass(frozen=True)
+class StreamFigures:
+    setpoints: int
+    wall_hz: float
+    """Setpoints per wall second while streaming."""
+    autopilot_hz: float
+    """Setpoints per autopilot second (what the autopilot's offboard watchdog sees)."""
+    max_gap_ms: float
+    """Longest wall-clock gap between two setpoints in a row while streaming."""
+    jitter_ms: float
+    """Standard deviation of the gaps."""
+
+
+class SetpointStream:
+    def __init__(self, vehicle: Vehicle, clock: AutopilotClock, authority: Authority) -> None:
+        self.vehicle = vehicle
+        self.clock = clock
+        self.authority = authority
+        self.steer: Steer | None = None
+        # Running figures (a flight may last hours at 250 Hz: no list of every setpoint).
+        self._sent = 0
+        self._gap_count = 0
+        self._gap_sum = 0.0
+        self._gap_sum_squares = 0.0
+        self._gap_max = 0.0
+        self._streaming_autopilot_s = 0.0
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        if self._task is None:
+            self._task = asyncio.create_task(self._run(), name="setpoint-stream")
+
+    async def stop(self) -> None:
+        self.steer = None
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+
+    def period_s(self) -> float:
+        wall_hz = min(max(AUTOPILOT_HZ * self.clock.rate, MIN_WALL_HZ), MAX_WALL_HZ)
+        return 1.0 / wall_hz
+
+    async def _run(self) -> None:
+        next_at = time.monotonic()
+        last: float | None = None
+        while True:
+            period = self.period_s()
+            steer, telemetry = self.steer, self.vehicle.latest()
+            if steer is not None and telemetry is not None and not self.authority.released:
+                try:
+                    await self.vehicle.set_velocity_ned(*_fields(steer(telemetry)))
+                except VehicleError as exc:
+                    log.warning("%s", exc)
+                now = time.monotonic()
+                if last is not None:
+                    gap = now - last
+                    self._gap_count += 1
+                    self._gap_sum += gap
+                    self._gap_sum_squares += gap * gap
+                    self._gap_max = max(self._gap_max, gap)
+                    self._streaming_autopilot_s += gap * self.clock.rate
+                last = now
+                self._sent += 1
+            else:
+                last = None  # a pause we chose (landed, charging, handed over) is not a gap
+            next_at += period
+            delay = next_at - time.monotonic()
+            if delay < -period:  # fell behind (a slow call): do not burst to catch up
+                next_at = time.monotonic()
+                delay = 0.0
+            await asyncio.sleep(max(delay, 0.0))
+
+    def figures(self) -> StreamFigures:
+        n, total = self._gap_count, self._gap_sum
+        variance = max(self._gap_sum_squares / n - (total / n) ** 2, 0.0) if n > 1 else 0.0
+        return StreamFigures(
+            setpoints=self._sent,
+            wall_hz=n / total if total > 0 else 0.0,
+            autopilot_hz=n / self._streaming_autopilot_s if self._streaming_autopilot_s > 0 else 0.0,
+            max_gap_ms=self._gap_max * 1000.0,
+            jitter_ms=math.sqrt(variance) * 1000.0,
+        )
+
+
+def _fields(s: Setpoint) -> tuple[float, float, float, float]:
+    return s.north_mps, s.east_mps, s.down_mps, s.yaw_deg

@@ -1,0 +1,159 @@
+"""Telemetry → the model's state (cell, location, energy), as SPEC.md maps it, and the sanity checks.
+
+A reading that cannot be trusted never becomes a wild setpoint or a crash: `read_state` says what is
+wrong (`TelemetryFault`) and the caller applies the stated behaviour (docs/companion.md):
+
+- position not finite, or no telemetry for `stale_after_s` → no state this time: hover, and HOLD if
+  it lasts (`companion.flight.mission`);
+- a position jump faster than the vehicle can fly → the reading is ignored, the last good state kept
+  (three jumps in a row are believed: the vehicle really is there);
+- far off the route → a state is still given, flagged: guidance flies back to the route first;
+- battery unknown (None, NaN, out of [0, 1]) → the energy predicted from the model (last energy minus
+  the cost of the level flown) is used, flagged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from companion.vehicle.interface import Telemetry
+from policies.world.route import Projection, RouteGeometry, energy_units, global_location
+from policies.world.scenario import Scenario
+
+# A jump is a move faster than this many times the scenario's top speed (plus a margin for noise).
+JUMP_SPEED_FACTOR = 3.0
+JUMP_MARGIN_M = 2.0
+JUMPS_BELIEVED_AFTER = 3
+
+
+class TelemetryFault(Enum):
+    NOT_FINITE = "position or time not finite"
+    STALE = "no telemetry"
+    JUMP = "position jumped"
+    OFF_ROUTE = "far off the route"
+    BATTERY_UNKNOWN = "battery unknown"
+
+
+@dataclass(frozen=True)
+class FlightState:
+    """Where the UAV is in the model's words."""
+
+    cell: int
+    location: int
+    """l, within the cell."""
+    global_location: int
+    """g = c·L + l."""
+    energy: int
+    along_m: float
+    cross_m: float
+
+
+@dataclass(frozen=True)
+class StateReading:
+    state: FlightState | None
+    """None when nothing trustworthy could be read."""
+    faults: frozenset[TelemetryFault]
+
+
+def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, predicted: int | None) -> int:
+    """e from the battery fraction; where the reading's resolution leaves two values possible, the
+    one nearest to the model's prediction (a battery read in 1 % steps cannot tell 0.67 % units apart)."""
+    lowest = energy_units(scenario, fraction - resolution)
+    highest = energy_units(scenario, fraction + resolution)
+    if predicted is None:
+        return energy_units(scenario, fraction)
+    return min(max(predicted, lowest), highest)
+
+
+class JumpGuard:
+    """Between slot readings: does each position follow from the last one at a speed the vehicle has?
+
+    Used on every setpoint, so that a position that teleports (a GPS glitch, a reset estimator) never
+    steers the vehicle: the setpoint is a hover instead, and the flight hands the vehicle to HOLD.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.max_speed = max(scenario.uav.speeds_mps)
+        self._last: tuple[float, float, float] | None = None  # time, north, east
+        self.jumped = False
+
+    def plausible(self, t: Telemetry) -> bool:
+        if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
+            return False
+        if self._last is not None:
+            t0, n0, e0 = self._last
+            reach = JUMP_SPEED_FACTOR * self.max_speed * max(t.autopilot_time_s - t0, 0.0) + JUMP_MARGIN_M
+            if math.hypot(t.north_m - n0, t.east_m - e0) > reach:
+                self.jumped = True
+                return False
+        self._last = (t.autopilot_time_s, t.north_m, t.east_m)
+        return True
+
+
+class StateMapper:
+    """Keeps what the checks need from one reading to the next (last good position, predicted energy)."""
+
+    def __init__(
+        self, scenario: Scenario, off_route_m: float | None = None, stale_after_s: float = 1.0
+    ) -> None:
+        self.scenario = scenario
+        self.route = RouteGeometry.of(scenario)
+        # Half a cell, or 10 m, whichever is less: beyond it the UAV is not flying the route.
+        default_off_route = min(10.0, scenario.route.cell_length_m / 2)
+        self.off_route_m = off_route_m if off_route_m is not None else default_off_route
+        self.stale_after_s = stale_after_s
+        self.max_speed = max(scenario.uav.speeds_mps)
+        self._last: tuple[float, float, float, float] | None = None  # time, north, east, along
+        self._jumps = 0
+        self.predicted_energy: int | None = None
+
+    def expect_energy(self, energy: int | None) -> None:
+        """What the model says the energy will be at the next reading (None: no prediction)."""
+        self.predicted_energy = energy
+
+    def read(
+        self, t: Telemetry | None, wall_now_s: float, stale_after_s: float | None = None
+    ) -> StateReading:
+        """Judge one snapshot; `stale_after_s` (wall seconds) overrides the default for this reading."""
+        stale = self.stale_after_s if stale_after_s is None else stale_after_s
+        if t is None or wall_now_s - t.received_wall_s > stale:
+            return StateReading(None, frozenset({TelemetryFault.STALE}))
+        if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
+            return StateReading(None, frozenset({TelemetryFault.NOT_FINITE}))
+        faults: set[TelemetryFault] = set()
+        north, east = t.north_m, t.east_m
+        if self._last is not None:
+            t0, n0, e0, _ = self._last
+            elapsed = max(t.autopilot_time_s - t0, 0.0)
+            reach = JUMP_SPEED_FACTOR * self.max_speed * elapsed + JUMP_MARGIN_M
+            if math.hypot(north - n0, east - e0) > reach and self._jumps + 1 < JUMPS_BELIEVED_AFTER:
+                self._jumps += 1
+                faults.add(TelemetryFault.JUMP)
+                north, east = n0, e0
+            else:
+                self._jumps = 0
+        near = self._last[3] if self._last is not None else None
+        projection: Projection = self.route.project(north, east, near_along_m=near)
+        if TelemetryFault.JUMP not in faults:
+            self._last = (t.autopilot_time_s, north, east, projection.along_m)
+        if projection.cross_m > self.off_route_m:
+            faults.add(TelemetryFault.OFF_ROUTE)
+
+        fraction = t.battery_fraction
+        if fraction is None or not math.isfinite(fraction) or not -0.05 <= fraction <= 1.05:
+            faults.add(TelemetryFault.BATTERY_UNKNOWN)
+            energy = self.predicted_energy if self.predicted_energy is not None else 0
+        else:
+            energy = energy_from_battery(self.scenario, fraction, t.battery_resolution, self.predicted_energy)
+        g = global_location(self.scenario, projection.along_m)
+        state = FlightState(
+            cell=self.scenario.cell_of(g),
+            location=g % self.scenario.L,
+            global_location=g,
+            energy=energy,
+            along_m=projection.along_m,
+            cross_m=projection.cross_m,
+        )
+        return StateReading(state, frozenset(faults))

@@ -1,0 +1,191 @@
+"""Collects the IoT nodes' packets off MQTT into the packet store, and counts them per slot (the paper's d).
+
+A packet is acknowledged to the broker only after the store has committed it: aiomqtt 2.5 has no
+manual-ack option of its own, but its paho-mqtt client underneath does (`manual_ack_set`, `ack`), and
+the collector uses it. The session is persistent (a fixed client id, clean_session=False, QoS 1
+subscription), so what the broker delivered but did not get an ack for, and what arrived while the
+collector was away, is sent again when it reconnects. Hence: a packet that reached the broker is
+either in the store or still held by the broker, whatever fails on the companion's side; a second
+copy is ignored by the store (unique node and seq).
+
+If the store cannot commit (disk full, I/O error), the collector acknowledges nothing of that batch,
+drops the connection and reconnects after a backoff; the broker then resends the batch.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import sqlite3
+import time
+from collections import Counter
+
+import aiomqtt
+
+from companion.iot.broker import Backoff, BrokerAddress, RunningTask, make_client, settle
+from companion.iot.packet_store import PacketStore, Received, StoreOutcome
+
+IOT_TOPIC = "fastorslow/iot/#"
+LOG = logging.getLogger(__name__)
+
+
+class IotCollector:
+    """Subscribes to the IoT packets, keeps each one in `store` before acking it, counts d per slot.
+
+    Start it with `start()` (or `await run()` in a task of your own) inside the running event loop;
+    the counters are plain reads and never wait for the broker or the disk.
+    """
+
+    def __init__(
+        self,
+        store: PacketStore,
+        broker: BrokerAddress | str,
+        *,
+        client_id: str = "fastorslow-companion-iot",
+        topic: str = IOT_TOPIC,
+        batch_limit: int = 500,
+        backoff: Backoff | None = None,
+    ) -> None:
+        self.store = store
+        self.broker = broker if isinstance(broker, BrokerAddress) else BrokerAddress.parse(broker)
+        self.client_id = client_id
+        self.topic = topic
+        self.batch_limit = batch_limit
+        self.backoff = backoff or Backoff()
+        self._per_slot: Counter[int] = Counter()
+        self._per_cell: Counter[int] = Counter()
+        self._stored = 0
+        self._duplicates = 0
+        self._quarantined = 0
+        self._connections = 0
+        self._subscribed = asyncio.Event()
+        self._running = RunningTask(self.run, "iot-collector")
+
+    # --- what the slot loop reads ------------------------------------------------------------------
+
+    def packets_in_slot(self, slot: int) -> int:
+        """New packets stored so far whose `slot` field (the mock's slot number) is `slot`: d of that slot."""
+        return self._per_slot[slot]
+
+    def packets_in_cell(self, cell: int) -> int:
+        return self._per_cell[cell]
+
+    def stored_count(self) -> int:
+        """Packets this collector stored (first copies only) since it was made."""
+        return self._stored
+
+    def duplicate_count(self) -> int:
+        return self._duplicates
+
+    def quarantined_count(self) -> int:
+        return self._quarantined
+
+    @property
+    def connections(self) -> int:
+        """How many times a connection was established (1 + the number of reconnections)."""
+        return self._connections
+
+    @property
+    def subscribed(self) -> bool:
+        return self._subscribed.is_set()
+
+    async def wait_subscribed(self, within_s: float) -> bool:
+        """Wait until the subscription stands (the broker then queues packets for us); False on timeout."""
+        try:
+            await asyncio.wait_for(self._subscribed.wait(), within_s)
+        except TimeoutError:
+            return False
+        return True
+
+    # --- running -----------------------------------------------------------------------------------
+
+    def start(self) -> asyncio.Task[None]:
+        """Run the collector in a task of its own (kept here, so it is not garbage-collected)."""
+        return self._running.start()
+
+    async def stop(self) -> None:
+        await self._running.stop()
+
+    async def run(self) -> None:
+        """Collect until cancelled, reconnecting with backoff whenever the broker or the store fails."""
+        while True:
+            try:
+                await self._session()
+            except aiomqtt.MqttError as error:
+                LOG.warning("IoT collector: broker %s: %s", self.broker.url, error)
+            except sqlite3.Error as error:
+                LOG.error("IoT collector: the store could not commit (%s); nothing of the batch was acked, "
+                          "the broker resends it after the reconnection", error)
+            except Exception:
+                # Whatever went wrong, the flight goes on and the broker keeps what was not acked.
+                LOG.exception("IoT collector: connection dropped after an unexpected error")
+            self._subscribed.clear()
+            await asyncio.sleep(self.backoff.delay())
+
+    async def _session(self) -> None:
+        client = make_client(self.broker, identifier=self.client_id, persistent_session=True)
+        # aiomqtt 2.5 exposes no manual ack; paho-mqtt underneath acks QoS 1 when its on_message
+        # returns, i.e. before we stored anything, unless told otherwise.
+        paho = client._client
+        paho.manual_ack_set(True)
+        try:
+            await self._collect(client)
+        finally:
+            settle(client)
+
+    async def _collect(self, client: aiomqtt.Client) -> None:
+        async with client:
+            # Consume before the SUBACK: a broker holding queued packets for our session may send
+            # them first and wait for their acks before it answers the SUBSCRIBE (amqtt does).
+            consuming = asyncio.create_task(self._consume(client))
+            try:
+                await client.subscribe(self.topic, qos=1)
+                self._connections += 1
+                self._subscribed.set()
+                self.backoff.reset()
+                LOG.info("IoT collector: subscribed to %s at %s", self.topic, self.broker.url)
+                await consuming
+            finally:
+                consuming.cancel()
+                await asyncio.gather(consuming, return_exceptions=True)
+
+    async def _consume(self, client: aiomqtt.Client) -> None:
+        paho = client._client
+        messages = client.messages
+        async for first in messages:
+            batch = [first]
+            # Whatever has queued up meanwhile goes into the same transaction: one fsync per burst.
+            while len(messages) > 0 and len(batch) < self.batch_limit:
+                batch.append(await anext(messages))
+            await self._keep(batch)
+            for message in batch:
+                if message.qos > 0:
+                    # If the link is gone the ack fails; the broker resends and the store ignores it.
+                    paho.ack(message.mid, message.qos)
+
+    async def _keep(self, batch: list[aiomqtt.Message]) -> None:
+        now = time.time()
+        received = [Received(message.topic.value, _payload_bytes(message.payload), now) for message in batch]
+        outcome = await asyncio.to_thread(self._store_and_count, received)
+        if outcome.quarantined:
+            LOG.warning("IoT collector: %d malformed payload(s) quarantined", outcome.quarantined)
+
+    def _store_and_count(self, received: list[Received]) -> StoreOutcome:
+        # Counted in the worker thread right after the commit: a stop() that cancels the awaiting
+        # task between the two cannot leave a stored packet uncounted.
+        outcome = self.store.store(received)
+        for packet in outcome.new:
+            self._per_slot[packet.slot] += 1
+            self._per_cell[packet.cell] += 1
+        self._stored += len(outcome.new)
+        self._duplicates += outcome.duplicates
+        self._quarantined += outcome.quarantined
+        return outcome
+
+
+def _payload_bytes(payload: object) -> bytes:
+    if isinstance(payload, bytes | bytearray):
+        return bytes(payload)
+    if payload is None:
+        return b""
+    return str(payload).encode()

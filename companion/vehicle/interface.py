@@ -1,0 +1,110 @@
+"""The companion's one narrow interface to the autopilot.
+
+Everything the flight needs from a vehicle, and nothing more, so that a second link (pymavlink, for
+signed links) can be added without touching the loop. `companion.vehicle.mavsdk_vehicle` implements it on
+MAVSDK 4.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from enum import Enum
+from typing import Protocol
+
+
+class FlightMode(Enum):
+    """PX4's modes, as far as the companion cares to tell them apart."""
+
+    UNKNOWN = "unknown"
+    READY = "ready"
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    MISSION = "mission"
+    RETURN_TO_LAUNCH = "return_to_launch"
+    LAND = "land"
+    OFFBOARD = "offboard"
+    MANUAL = "manual"
+    ALTCTL = "altctl"
+    POSCTL = "posctl"
+    OTHER = "other"
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """One snapshot of what the autopilot says about itself.
+
+    Any field may be absurd (NaN, stale); `companion.flight.state_mapping` judges it, never the link.
+    """
+
+    autopilot_time_s: float
+    """The autopilot's clock (time since boot, in its world time: the mock's speedup shows here)."""
+    north_m: float
+    east_m: float
+    down_m: float
+    velocity_north_mps: float
+    velocity_east_mps: float
+    velocity_down_mps: float
+    battery_fraction: float | None
+    """Remaining charge in [0, 1]; None when the autopilot does not know."""
+    battery_resolution: float
+    """How coarse `battery_fraction` is (0.01 for an integer percent)."""
+    flight_mode: FlightMode
+    armed: bool
+    in_air: bool
+    received_wall_s: float
+    """time.monotonic() when the newest part of this snapshot arrived (for staleness checks)."""
+    battery_drain_per_s: float = 0.0
+    """Battery fraction drawn per autopilot second at the reported current (0 when unknown)."""
+
+
+class VehicleError(RuntimeError):
+    """A command to the vehicle failed; the message says which and why."""
+
+
+class Vehicle(Protocol):
+    async def connect(self, url: str, timeout_s: float = 20.0) -> None:
+        """Open the link and wait for the autopilot's heartbeat."""
+        ...
+
+    async def wait_healthy(self, timeout_s: float = 30.0) -> None:
+        """Wait until the autopilot reports it can be armed and knows its position."""
+        ...
+
+    async def arm(self) -> None: ...
+
+    async def takeoff(self, altitude_m: float) -> None:
+        """Take off to `altitude_m` above home and hover there (returns once commanded)."""
+        ...
+
+    async def land(self) -> None: ...
+
+    async def hold(self) -> None:
+        """Hand the vehicle to the autopilot's HOLD (loiter) mode; leaves OFFBOARD if in it."""
+        ...
+
+    async def start_offboard(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
+        """Set a first velocity setpoint, then switch to OFFBOARD."""
+        ...
+
+    async def set_velocity_ned(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
+        """Send one velocity setpoint (LOCAL_NED frame, yaw in degrees from north)."""
+        ...
+
+    async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
+        """Send one position setpoint (LOCAL_NED frame)."""
+        ...
+
+    def telemetry(self) -> AsyncIterator[Telemetry]:
+        """Snapshots as they change (at the autopilot's position rate)."""
+        ...
+
+    def latest(self) -> Telemetry | None:
+        """The newest snapshot, or None before the first one."""
+        ...
+
+    async def close(self) -> None: ...

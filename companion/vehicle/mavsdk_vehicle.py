@@ -1,0 +1,298 @@
+"""`companion.vehicle.interface.Vehicle` on MAVSDK 4 (`mavsdk.asyncio`, the native binding).
+
+Telemetry arrives on MAVSDK's callback thread as several streams (position and velocity, battery,
+flight mode, armed, in air); this module folds them into one `Telemetry` snapshot. The autopilot's
+clock comes from LOCAL_POSITION_NED's `time_boot_ms`, read raw through MAVSDK's MavlinkDirect plugin,
+so position and time come from the same message.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from typing import Any
+
+import mavsdk
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw, VelocityNedYaw
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.asyncio.plugins.telemetry import FlightMode as MavsdkFlightMode
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+from companion.vehicle.interface import FlightMode, Telemetry, VehicleError
+
+log = logging.getLogger(__name__)
+mavsdk_log = logging.getLogger("mavsdk")
+
+_MODES = {
+    MavsdkFlightMode.UNKNOWN: FlightMode.UNKNOWN,
+    MavsdkFlightMode.READY: FlightMode.READY,
+    MavsdkFlightMode.TAKEOFF: FlightMode.TAKEOFF,
+    MavsdkFlightMode.HOLD: FlightMode.HOLD,
+    MavsdkFlightMode.MISSION: FlightMode.MISSION,
+    MavsdkFlightMode.RETURN_TO_LAUNCH: FlightMode.RETURN_TO_LAUNCH,
+    MavsdkFlightMode.LAND: FlightMode.LAND,
+    MavsdkFlightMode.OFFBOARD: FlightMode.OFFBOARD,
+    MavsdkFlightMode.MANUAL: FlightMode.MANUAL,
+    MavsdkFlightMode.ALTCTL: FlightMode.ALTCTL,
+    MavsdkFlightMode.POSCTL: FlightMode.POSCTL,
+}
+
+_LOG_LEVELS = {0: logging.DEBUG, 1: logging.INFO, 2: logging.WARNING, 3: logging.ERROR}
+_logs_routed = False
+
+
+def route_mavsdk_logs() -> None:
+    """Send MAVSDK's own log lines into Python logging (else it prints them to stdout)."""
+    global _logs_routed
+    if _logs_routed:
+        return
+
+    def on_line(level: Any, message: str, file: str | None, line: int) -> bool:
+        mavsdk_log.log(_LOG_LEVELS.get(int(level), logging.INFO), "%s", message)
+        return True  # True: MAVSDK does not print it itself
+
+    mavsdk.log_subscribe(on_line)
+    _logs_routed = True
+
+
+class MavsdkVehicle:
+    """A PX4 (or the mock) seen through MAVSDK."""
+
+    def __init__(self) -> None:
+        self._mavsdk: Mavsdk | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        self._plugins: list[Any] = []  # destroyed before MAVSDK itself (see close)
+        self._latest: Telemetry | None = None
+        self._changed = asyncio.Event()
+        self._capacity_mah: float | None = None
+        # The raw pieces the snapshot is folded from.
+        self._pos: tuple[float, float, float, float, float, float] = (math.nan,) * 6
+        self._time_s = math.nan
+        self._time_wall_s = math.nan  # monotonic time the newest position arrived
+        self._first_time: tuple[float, float] | None = None  # (autopilot s, wall s) of the first
+        self._clock_rate = 1.0  # autopilot seconds per wall second (the mock's speedup)
+        self._battery: tuple[float | None, float] = (None, 0.01)
+        self._battery_read_s = math.nan  # autopilot time of the last battery reading
+        self._drain_per_s = 0.0  # fraction per autopilot second, from the reported current
+        self._mode = FlightMode.UNKNOWN
+        self._armed = False
+        self._in_air = False
+
+    # -- link ------------------------------------------------------------------------------------
+    async def connect(self, url: str, timeout_s: float = 20.0) -> None:
+        route_mavsdk_logs()
+        self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
+        await self._mavsdk.add_any_connection(url)
+        system = await self._mavsdk.first_autopilot(timeout_s)
+        if system is None:
+            raise VehicleError(f"no autopilot heartbeat on {url} within {timeout_s:g} s")
+        self._telemetry = TelemetryAsync(system)
+        self._action = ActionAsync(system)
+        self._offboard = OffboardAsync(system)
+        self._param = ParamAsync(system)
+        self._direct = MavlinkDirectAsync(system)
+        self._plugins = [self._telemetry, self._action, self._offboard, self._param, self._direct]
+        self._watch(self._follow_local_position())
+        self._watch(self._follow(self._telemetry.subscribe_battery(), self._on_battery))
+        self._watch(self._follow(self._telemetry.subscribe_flight_mode(), self._on_mode))
+        self._watch(self._follow(self._telemetry.subscribe_armed(), self._on_armed))
+        self._watch(self._follow(self._telemetry.subscribe_in_air(), self._on_in_air))
+        try:
+            capacity = await asyncio.wait_for(self._param.get_param_float("BAT1_CAPACITY"), 3.0)
+            self._capacity_mah = float(capacity)
+        except Exception as exc:  # any failure means: read the integer percent instead
+            log.info("BAT1_CAPACITY unavailable (%s); battery read from battery_remaining (1 %% steps)", exc)
+            self._capacity_mah = None
+        try:
+            # PX4 streams BATTERY_STATUS at 1 Hz, a whole slot: ask for more (the mock caps it on the wall).
+            await asyncio.wait_for(self._telemetry.set_rate_battery(10.0), 3.0)
+        except Exception as exc:  # the default rate still works, with the extrapolation below
+            log.info("could not raise the battery rate: %s", exc)
+
+    def _watch(self, coro: Awaitable[None]) -> None:
+        self._tasks.append(asyncio.ensure_future(coro))
+
+    async def _follow(self, stream: AsyncIterator[Any], on_item: Callable[[Any], None]) -> None:
+        async for item in stream:
+            try:
+                on_item(item)
+            except Exception:  # a malformed item must not end the stream
+                log.exception("bad telemetry item %r", item)
+
+    async def _follow_local_position(self) -> None:
+        async for message in self._direct.subscribe_message("LOCAL_POSITION_NED"):
+            try:
+                f = json.loads(message.fields_json)
+                self._time_s = float(f["time_boot_ms"]) / 1000.0
+                self._time_wall_s = time.monotonic()
+                self._pos = tuple(float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz"))  # type: ignore[assignment]
+                self._measure_clock_rate()
+            except (ValueError, KeyError, TypeError):
+                log.warning("malformed LOCAL_POSITION_NED %r", message.fields_json)
+                continue
+            self._publish()
+
+    def _measure_clock_rate(self) -> None:
+        if self._first_time is None or self._time_s < self._first_time[0]:
+            self._first_time = (self._time_s, self._time_wall_s)
+            return
+        span = self._time_wall_s - self._first_time[1]
+        if span > 0.5:
+            self._clock_rate = max((self._time_s - self._first_time[0]) / span, 1e-3)
+
+    def _autopilot_now(self) -> float:
+        """The autopilot's time now, from the newest position's stamp (BATTERY_STATUS has none)."""
+        return self._time_s + (time.monotonic() - self._time_wall_s) * self._clock_rate
+
+    def _on_battery(self, battery: Any) -> None:
+        consumed_ah = float(battery.capacity_consumed_ah)
+        percent = float(battery.remaining_percent)
+        current_a = float(battery.current_battery_a)
+        # Stamped on arrival, not with the newest position's time: the battery and the position of
+        # one autopilot tick may arrive in either order, and a tick's drain is a tenth of a unit.
+        self._battery_read_s = self._autopilot_now()
+        self._drain_per_s = 0.0
+        if self._capacity_mah and math.isfinite(current_a) and current_a > 0:
+            self._drain_per_s = current_a / (self._capacity_mah / 1000.0 * 3600.0)
+        if self._capacity_mah and self._capacity_mah > 0 and math.isfinite(consumed_ah) and consumed_ah >= 0:
+            self._battery = (1.0 - consumed_ah * 1000.0 / self._capacity_mah, 1.0 / self._capacity_mah)
+        elif math.isfinite(percent) and percent >= 0:
+            self._battery = (percent / 100.0, 0.01)
+        else:
+            self._battery = (None, 0.01)
+        self._publish()
+
+    def _on_mode(self, mode: Any) -> None:
+        self._mode = _MODES.get(mode, FlightMode.OTHER)
+        self._publish()
+
+    def _on_armed(self, armed: bool) -> None:
+        self._armed = bool(armed)
+        self._publish()
+
+    def _on_in_air(self, in_air: bool) -> None:
+        self._in_air = bool(in_air)
+        self._publish()
+
+    def _publish(self) -> None:
+        n, e, d, vn, ve, vd = self._pos
+        fraction, resolution = self._battery
+        age = self._time_s - self._battery_read_s
+        if fraction is not None and math.isfinite(age) and -1.0 < age < 1.0:
+            # Count the charge drawn since the reading, at the current it reported. The resolution
+            # stays the reading's own: widening it by the count's doubt lets the model's prediction
+            # (state_mapping) win where it has drifted from the battery, which measured worse.
+            fraction -= self._drain_per_s * age
+        snapshot = Telemetry(
+            autopilot_time_s=self._time_s,
+            north_m=n, east_m=e, down_m=d,
+            velocity_north_mps=vn, velocity_east_mps=ve, velocity_down_mps=vd,
+            battery_fraction=fraction, battery_resolution=resolution,
+            flight_mode=self._mode, armed=self._armed, in_air=self._in_air,
+            received_wall_s=time.monotonic(), battery_drain_per_s=self._drain_per_s,
+        )
+        if self._latest is not None and self._latest.flight_mode != snapshot.flight_mode:
+            log.info("flight mode %s -> %s", self._latest.flight_mode.value, snapshot.flight_mode.value)
+        self._latest = snapshot
+        self._changed.set()
+
+    async def wait_healthy(self, timeout_s: float = 30.0) -> None:
+        async def healthy() -> None:
+            async for health in self._telemetry.subscribe_health():
+                if health.is_armable and health.is_local_position_ok:
+                    return
+
+        try:
+            await asyncio.wait_for(healthy(), timeout_s)
+            await asyncio.wait_for(self._first_position(), timeout_s)
+        except TimeoutError:
+            raise VehicleError(f"the autopilot did not report healthy within {timeout_s:g} s") from None
+
+    async def _first_position(self) -> None:
+        while self._latest is None or not math.isfinite(self._latest.autopilot_time_s):
+            await self._wait_change()
+
+    async def _wait_change(self) -> None:
+        self._changed.clear()
+        await self._changed.wait()
+
+    # -- commands ------------------------------------------------------------------------------------
+    async def _command(self, what: str, call: Awaitable[Any]) -> None:
+        try:
+            await call
+        except Exception as exc:  # MAVSDK raises one error type per plugin; all mean: it failed
+            raise VehicleError(f"{what} failed: {exc}") from exc
+
+    async def arm(self) -> None:
+        await self._command("arm", self._action.arm())
+
+    async def takeoff(self, altitude_m: float) -> None:
+        try:
+            await self._action.set_takeoff_altitude(float(altitude_m))
+        except Exception as exc:  # an autopilot without the parameter takes off to its own default
+            log.warning("could not set the takeoff altitude to %.1f m: %s", altitude_m, exc)
+        await self._command("takeoff", self._action.takeoff())
+
+    async def land(self) -> None:
+        await self._command("land", self._action.land())
+
+    async def hold(self) -> None:
+        await self._command("hold", self._action.hold())
+
+    async def start_offboard(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
+        # PX4 (and MAVSDK) refuse OFFBOARD unless a setpoint is already streaming.
+        await self.set_velocity_ned(north_mps, east_mps, down_mps, yaw_deg)
+        await self._command("offboard start", self._offboard.start())
+
+    async def set_velocity_ned(
+        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
+    ) -> None:
+        # The binding's call only queues a MAVLink message (no wait for an answer), so it is made here,
+        # on the loop, rather than through the asyncio wrapper's executor: a thread hop per setpoint
+        # costs CPU at 25-250 Hz and lets a busy pool delay the stream.
+        try:
+            self._offboard._plugin.set_velocity_ned(VelocityNedYaw(north_mps, east_mps, down_mps, yaw_deg))
+        except Exception as exc:
+            raise VehicleError(f"velocity setpoint failed: {exc}") from exc
+
+    async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
+        await self._command(
+            "position setpoint",
+            self._offboard.set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg)),
+        )
+
+    # -- telemetry ------------------------------------------------------------------------------------
+    async def telemetry(self) -> AsyncIterator[Telemetry]:
+        while True:
+            await self._wait_change()
+            if self._latest is not None:
+                yield self._latest
+
+    def latest(self) -> Telemetry | None:
+        return self._latest
+
+    async def close(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._tasks.clear()
+        if self._mavsdk is not None:
+            # Plugins first, here: collected later in an executor thread, a plugin would destroy
+            # itself beside mavsdk.destroy(), and the native library aborts the process.
+            for plugin in self._plugins:
+                plugin.destroy()
+            self._plugins.clear()
+            self._mavsdk.destroy()
+            self._mavsdk = None

@@ -1,0 +1,108 @@
+"""A learned policy flown from its table export, with numpy alone (no torch on the companion).
+
+    policy = TablePolicy.load("paper-d3ql-average.json", scenario)   # refuses a table for another world
+    level = policy.decide(g, e)                                       # speed level at (g, e), e ≥ 1
+
+Loading checks, and refuses with a `TableError` that says what differs:
+- the format and its version (`fast-or-slow/policy-table`, 1);
+- the table's checksum (`actions_sha256`, the SHA-256 of the compact JSON of `actions`);
+- that the scenario it records matches its `scenario_fingerprint`;
+- when the caller says which world it flies, that the table was made for exactly that world
+  (`charging.mean_slots: table 10.0, scenario 15.0`);
+- the shape (G, E+1) and that every entry is a speed level of that world.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from policies.artifacts.artifact import scenario_differences
+from policies.artifacts.table import TABLE_FORMAT, TABLE_FORMAT_VERSION, actions_checksum
+from policies.world.scenario import Scenario, ScenarioError, from_dict
+
+
+class TableError(ValueError):
+    """A policy table cannot be used; the message names the file and what is wrong."""
+
+
+@dataclass(frozen=True)
+class TablePolicy:
+    """The greedy speed level of every state of one scenario, `actions[g, e]`."""
+
+    actions: NDArray[np.int64]
+    """Shape (G, E+1); entry e = 0 unused (the depleted slot takes no decision)."""
+    scenario: Scenario
+    algorithm: str
+    objective: str
+
+    @classmethod
+    def load(cls, path: str | Path, scenario: Scenario | None = None) -> TablePolicy:
+        """Read and check a table export; with `scenario`, refuse it unless made for that world."""
+        where = Path(path)
+        try:
+            doc = json.loads(where.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise TableError(f"{where}: no such policy table") from None
+        except (OSError, ValueError) as exc:
+            raise TableError(f"{where}: cannot read the policy table ({exc})") from None
+        return cls.from_document(doc, str(where), scenario)
+
+    @classmethod
+    def from_document(cls, doc: Any, source: str, scenario: Scenario | None = None) -> TablePolicy:
+        if not isinstance(doc, dict):
+            raise TableError(f"{source}: expected a JSON object")
+        if doc.get("format") != TABLE_FORMAT:
+            raise TableError(f"{source}: unknown format {doc.get('format')!r} (expected {TABLE_FORMAT!r})")
+        if doc.get("format_version") != TABLE_FORMAT_VERSION:
+            raise TableError(f"{source}: unsupported format_version {doc.get('format_version')!r} "
+                             f"(this version reads {TABLE_FORMAT_VERSION})")
+        for key in ("scenario", "scenario_fingerprint", "actions", "actions_sha256"):
+            if key not in doc:
+                raise TableError(f"{source}: missing key {key!r}")
+        actual = actions_checksum(doc["actions"])
+        if actual != doc["actions_sha256"]:
+            raise TableError(f"{source}: checksum mismatch for actions: the file says sha256 "
+                             f"{doc['actions_sha256']}, the table has {actual}")
+        try:
+            made_for = from_dict(doc["scenario"], source=f"{source} scenario")
+        except ScenarioError as exc:
+            raise TableError(str(exc)) from None
+        if made_for.fingerprint() != doc["scenario_fingerprint"]:
+            raise TableError(f"{source}: scenario_fingerprint does not match the scenario it records")
+        if scenario is not None:
+            differences = scenario_differences(made_for.to_dict(), scenario.to_dict())
+            if differences:
+                joined = "; ".join(d.replace(": artifact ", ": table ") for d in differences)
+                raise TableError(f"{source}: made for another scenario: {joined}")
+        try:
+            actions = np.asarray(doc["actions"], dtype=np.int64)
+        except (TypeError, ValueError):
+            raise TableError(f"{source}: actions: expected a (G, E+1) table of integers") from None
+        shape = (made_for.G, made_for.E + 1)
+        if actions.shape != shape:
+            raise TableError(f"{source}: actions: expected shape {shape} (G, E+1), got {actions.shape}")
+        if actions.min() < 0 or actions.max() >= made_for.A:
+            raise TableError(f"{source}: actions: speed levels must be in 0..{made_for.A - 1}")
+        actions.setflags(write=False)
+        return cls(actions, made_for, str(doc.get("algorithm", "")), str(doc.get("objective", "")))
+
+    def decide(self, g: int, e: int) -> int:
+        """The speed level at global location `g` with energy `e` (1 ≤ e ≤ E)."""
+        sc = self.scenario
+        if not 0 <= g < sc.G:
+            raise ValueError(f"global location g = {g} is outside 0..{sc.G - 1}")
+        if not 1 <= e <= sc.E:
+            raise ValueError(f"energy e = {e} takes no decision (decisions are made for 1 ≤ e ≤ {sc.E})")
+        return int(self.actions[g, e])
+
+    def decide_cell(self, cell: int, location: int, energy: int) -> int:
+        """The same, from the paper's (c, l, e)."""
+        if not 0 <= location < self.scenario.L:
+            raise ValueError(f"location l = {location} is outside 0..{self.scenario.L - 1}")
+        return self.decide(cell * self.scenario.L + location, energy)

@@ -1,0 +1,370 @@
+"""Deep dueling double Q-learning (D3QL), the paper's Algorithm 1, read top to bottom.
+
+1. the hyperparameters (`D3QLConfig`, one line of doc each; all of them go into the artifact);
+2. the dueling network: a shared trunk, a value stream and an advantage stream,
+   `Q = V + A − mean(A)`;
+3. the uniform replay buffer;
+4. the double-Q target: the online network picks the next speed level, the target network values it;
+5. the training loop on a `BatchSimulator` (several environments stepped at once with numpy).
+
+Choices beyond the paper, stated here so a reader can check them:
+
+- **The away period is one transition.** Depleted `(g, 0)` and charging `CH(g)` take no decision.
+  The last decision of a battery, the slot spent leaving and the whole swap are stored as one
+  semi-Markov transition from `(g, e)` to the next decision state `(g', E)`, `τ = 2 + charging
+  slots` long; its target discounts the next value by `γ^τ` (SMDP Q-learning, as
+  `policies.learn.qlearning` does). The network only ever sees decision states, and its Q-values there
+  equal those of the per-slot MDP that the exact solver uses, so the two compare directly.
+- **Away periods are pooled** (`pool_away_periods`): the swap takes as long wherever it began, so
+  every away transition is valued with the mean `γ^τ` of all away periods seen so far instead of
+  its own sampled one. The learner still knows nothing of `z`; it only stops paying the variance
+  of one geometric draw per sample, which otherwise drowns the low-energy decisions (whether to
+  fly one more slot before leaving) on `tiny` and `paper` alike.
+- **Average-reward mode** (`objective="average"`): the user judges a policy by its gain, the
+  long-run reward per slot, and the γ = 0.9 optimum flies worse than "always slowest" on `paper`
+  for z ≥ 10. The average mode trains with a discount near 1 (`average_gamma`, 0.99: its exact
+  optimum reaches 99.9% of the optimal gain on `paper` at every z in {5, 10, 20, 30}) and with
+  *reward centering*: the reward rate ρ̄ of all experience so far is subtracted from the reward of
+  every slot. With γ < 1 that shifts every Q-value by ρ̄/(1 − γ) and leaves the optimal policy
+  unchanged, but keeps the network's outputs near zero instead of near ρ/(1 − γ) ≈ 100·Ω, where
+  the gaps between speed levels would drown. (Differential targets `r − ρ·τ + Q̂(s')` with a
+  learned ρ were tried first: with a network, ρ and the level of Q drift together and the runs
+  did not settle; see docs/learning.md.) It also takes more gradient steps per slot
+  (`average_updates_per_iteration`, 8 against the discounted mode's 1): the action gaps it must
+  resolve are tenths of a reward unit, and the budget counts slots, not gradient steps.
+- Rewards are divided by `Ω` inside the learner (a policy-invariant rescale that keeps the
+  network's outputs near 1).
+- The step size decays geometrically from `learning_rate` to `learning_rate_final` (the paper asks
+  for a decreasing `η_t`); epsilon decays linearly from 1 to 0.01 over `exploration_fraction` of
+  the run.
+- Steps are environment slots: every environment of the batch advances one slot per iteration,
+  charging slots included, and each counts as one step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from policies.learn.d3ql_config import D3QLConfig, Objective
+
+__all__ = ["D3QLConfig", "DuelingQNetwork", "Objective", "Progress", "ReplayBuffer", "TrainResult",
+           "double_q_target", "dueling_q", "greedy_actions", "network_from_weights", "train"]
+from policies.world.model import FloatArray, IntArray
+from policies.world.scenario import Scenario
+from policies.world.simulator import BatchSimulator
+
+# --------------------------------------------------------------------------------------------
+# 1. Hyperparameters: `D3QLConfig` in `policies.learn.d3ql_config` (one line of doc per field), so that
+#    the command line can read them without importing torch.
+
+
+# --------------------------------------------------------------------------------------------
+# 2. The dueling network
+
+
+def dueling_q(value: torch.Tensor, advantage: torch.Tensor) -> torch.Tensor:
+    """Q(s, a) = V(s) + A(s, a) − mean_a' A(s, a'): the paper's eq. (11), identifiable V and A."""
+    return value + advantage - advantage.mean(dim=1, keepdim=True)
+
+
+class DuelingQNetwork(nn.Module):
+    """(c, l, e) normalised → Q-value of each speed level, through a value and an advantage stream."""
+
+    def __init__(self, n_actions: int, hidden: int) -> None:
+        super().__init__()
+        self.trunk = nn.Sequential(nn.Linear(3, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU())
+        self.value = nn.Linear(hidden, 1)
+        self.advantage = nn.Linear(hidden, n_actions)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.trunk(x)
+        return dueling_q(self.value(h), self.advantage(h))
+
+
+def normalised_inputs(
+    scenario: Scenario, cell: NDArray[Any], location: NDArray[Any], energy: NDArray[Any]
+) -> NDArray[np.float32]:
+    """The network's input: cell, location and energy each scaled to [−1, 1], shape (n, 3)."""
+    c = np.asarray(cell, dtype=np.float32) / max(scenario.N - 1, 1)
+    l = np.asarray(location, dtype=np.float32) / max(scenario.L - 1, 1)  # noqa: E741 (the paper's l)
+    e = np.asarray(energy, dtype=np.float32) / scenario.E
+    scaled: NDArray[np.float32] = (np.stack([c, l, e], axis=1) * 2 - 1).astype(np.float32)
+    return scaled
+
+
+def decision_state_inputs(scenario: Scenario) -> NDArray[np.float32]:
+    """Inputs of every decision state (g, e), 1 ≤ e ≤ E, in the order g-major, shape (G·E, 3)."""
+    g_grid, e_grid = np.meshgrid(np.arange(scenario.G), np.arange(1, scenario.E + 1), indexing="ij")
+    g, e = g_grid.ravel(), e_grid.ravel()
+    return normalised_inputs(scenario, g // scenario.L, g % scenario.L, e)
+
+
+def greedy_actions(network: nn.Module, scenario: Scenario) -> IntArray:
+    """The greedy speed level of every state as the project's table `actions[g, e]` (e = 0 → 0)."""
+    with torch.no_grad():
+        q = network(torch.from_numpy(decision_state_inputs(scenario)))
+    actions = np.zeros((scenario.G, scenario.E + 1), dtype=np.int64)
+    actions[:, 1:] = q.argmax(dim=1).numpy().reshape(scenario.G, scenario.E)
+    return actions
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Uniform replay
+
+
+class ReplayBuffer:
+    """A ring of semi-Markov transitions, sampled uniformly.
+
+    Each holds the input of the decision state, the speed level, the reward of the decision's slot,
+    the discount `γ^τ` and the discounted slot count `1 + γ + … + γ^(τ−1)` of the `τ` slots until
+    the next decision, whether it spans an away period, and the next decision state's input.
+    """
+
+    def __init__(self, capacity: int, rng: np.random.Generator) -> None:
+        self.capacity = capacity
+        self.rng = rng
+        self.inputs = np.zeros((capacity, 3), dtype=np.float32)
+        self.actions = np.zeros(capacity, dtype=np.int64)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.discounts = np.zeros(capacity, dtype=np.float32)
+        self.spans = np.zeros(capacity, dtype=np.float32)
+        self.away = np.zeros(capacity, dtype=bool)
+        self.next_inputs = np.zeros((capacity, 3), dtype=np.float32)
+        self.size = 0
+        self._next = 0
+
+    def add(self, inputs: NDArray[np.float32], actions: IntArray, rewards: FloatArray,
+            discounts: FloatArray, spans: FloatArray, away: NDArray[np.bool_],
+            next_inputs: NDArray[np.float32]) -> None:
+        k = len(actions)
+        idx = (self._next + np.arange(k)) % self.capacity
+        self.inputs[idx] = inputs
+        self.actions[idx] = actions
+        self.rewards[idx] = rewards
+        self.discounts[idx] = discounts
+        self.spans[idx] = spans
+        self.away[idx] = away
+        self.next_inputs[idx] = next_inputs
+        self._next = int((self._next + k) % self.capacity)
+        self.size = min(self.size + k, self.capacity)
+
+    def sample(self, batch_size: int, away_discount: float | None = None,
+               away_span: float | None = None) -> tuple[torch.Tensor, ...]:
+        """A uniform mini-batch; away periods take the pooled discount and span when given."""
+        idx = self.rng.integers(0, self.size, size=batch_size)
+        discounts, spans = self.discounts[idx], self.spans[idx]
+        if away_discount is not None and away_span is not None:
+            away = self.away[idx]
+            discounts = np.where(away, np.float32(away_discount), discounts)
+            spans = np.where(away, np.float32(away_span), spans)
+        return (
+            torch.from_numpy(self.inputs[idx]),
+            torch.from_numpy(self.actions[idx]),
+            torch.from_numpy(self.rewards[idx]),
+            torch.from_numpy(discounts),
+            torch.from_numpy(spans),
+            torch.from_numpy(self.next_inputs[idx]),
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# 4. The double-Q target
+
+
+def double_q_target(
+    reward: torch.Tensor, discount: torch.Tensor, span: torch.Tensor,
+    next_q_online: torch.Tensor, next_q_target: torch.Tensor, center: float = 0.0,
+) -> torch.Tensor:
+    """Y = r − ρ̄·span + γ^τ · Q̂(s', argmax_a' Q(s', a')), span = 1 + γ + … + γ^(τ−1).
+
+    The online network picks the next speed level, the target network values it (double Q).
+    `center` ρ̄ is subtracted from the reward of every slot of the transition (reward centering):
+    with γ < 1 that shifts every value by ρ̄/(1 − γ) and leaves the optimal policy unchanged.
+    """
+    best = next_q_online.argmax(dim=1, keepdim=True)
+    next_value = next_q_target.gather(1, best).squeeze(1)
+    return reward - center * span + discount * next_value
+
+
+# --------------------------------------------------------------------------------------------
+# 5. Training
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What the loop reports every so often."""
+
+    steps: int
+    """Environment steps so far."""
+    steps_per_second: float
+    epsilon: float
+    reward_rate: float
+    """Reward per slot of all experience so far (exploration included)."""
+    actions: IntArray
+    """The greedy policy now, as `actions[g, e]`."""
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    actions: IntArray
+    """The final greedy policy, `actions[g, e]`."""
+    weights: dict[str, NDArray[np.float32]]
+    """The online network's state, one numpy array per parameter (for `policy.npz`)."""
+    config: D3QLConfig
+    steps: int
+    seconds: float
+    reward_rate: float
+    checkpoints: list[Progress] = field(default_factory=list)
+
+
+def seed_everything(seed: int, threads: int) -> None:
+    """Make a CPU run reproducible from its seed."""
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    torch.set_num_threads(threads)
+
+
+def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None = None, *,
+          report_every: int = 0, on_progress: Callable[[Progress], None] | None = None) -> TrainResult:
+    """Train D3QL for `steps` environment steps; report the greedy policy every `report_every` steps."""
+    cfg = config or D3QLConfig()
+    seed_everything(seed, cfg.torch_threads)
+    rng = np.random.default_rng(seed)
+    sim = BatchSimulator(scenario, n=cfg.n_envs, seed=seed)
+    A, n = scenario.A, cfg.n_envs
+    average = cfg.objective == "average"
+    gamma = cfg.average_gamma if average else scenario.gamma
+    updates = cfg.average_updates_per_iteration if average else cfg.updates_per_iteration
+    reward_scale = 1.0 / scenario.reward.omega
+
+    online = DuelingQNetwork(A, cfg.hidden)
+    target = DuelingQNetwork(A, cfg.hidden)
+    target.load_state_dict(online.state_dict())
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate, fused=True)
+    buffer = ReplayBuffer(cfg.buffer_size, rng)
+
+    iterations = max(1, math.ceil(steps / n))
+    decay_iterations = max(1, int(cfg.exploration_fraction * iterations))
+    start_iteration = cfg.learning_starts // n
+    lr_ratio = cfg.learning_rate_final / cfg.learning_rate
+    target_every = max(1, cfg.target_update_interval // n)
+    # Reward per slot of all experience so far (scaled): the centre ρ̄ of reward centering.
+    experience_reward, experience_slots = 0.0, 0
+    # Every away period seen so far: how many, and the sums of their discounts and spans.
+    away_periods, away_discount_sum, away_span_sum = 0, 0.0, 0.0
+
+    # The decision each environment took last, waiting for the next decision state to close it.
+    pending = np.zeros(n, dtype=bool)
+    pending_inputs = np.zeros((n, 3), dtype=np.float32)
+    pending_action = np.zeros(n, dtype=np.int64)
+    pending_reward = np.zeros(n)
+    pending_slots = np.zeros(n, dtype=np.int64)
+
+    checkpoints: list[Progress] = []
+    started = time.perf_counter()
+    for it in range(iterations):
+        epsilon = cfg.epsilon_start + (cfg.epsilon_end - cfg.epsilon_start) * min(1.0, it / decay_iterations)
+        deciding = sim.deciding()
+        actions = np.zeros(n, dtype=np.int64)
+        if deciding.any():
+            L = scenario.L
+            inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
+            close = pending[deciding]
+            if close.any():
+                closed_reward = pending_reward[deciding][close] * reward_scale
+                closed_slots = pending_slots[deciding][close]
+                discount: FloatArray = np.power(gamma, closed_slots, dtype=np.float64)
+                span: FloatArray = (1 - discount) / (1 - gamma)
+                away = closed_slots > 1
+                buffer.add(pending_inputs[deciding][close], pending_action[deciding][close],
+                           closed_reward, discount, span, away, inputs[close])
+                experience_reward += float(closed_reward.sum())
+                experience_slots += int(closed_slots.sum())
+                away_periods += int(away.sum())
+                away_discount_sum += float(discount[away].sum())
+                away_span_sum += float(span[away].sum())
+            with torch.no_grad():
+                greedy = online(torch.from_numpy(inputs)).argmax(dim=1).numpy()
+            explore = rng.random(len(greedy)) < epsilon
+            chosen = np.where(explore, rng.integers(0, A, size=len(greedy)), greedy)
+            actions[deciding] = chosen
+            pending[deciding] = True
+            pending_inputs[deciding] = inputs
+            pending_action[deciding] = chosen
+            pending_slots[deciding] = 0
+        result = sim.step(actions)
+        pending_reward[deciding] = result.reward[deciding]
+        pending_slots += 1
+
+        if it >= start_iteration and buffer.size >= cfg.batch_size:
+            center = experience_reward / experience_slots if cfg.center_rewards and experience_slots else 0.0
+            fraction = (it - start_iteration) / max(1, iterations - start_iteration)
+            for group in optimizer.param_groups:
+                group["lr"] = cfg.learning_rate * lr_ratio**fraction
+            for _ in range(updates):
+                pooled = (away_discount_sum / away_periods, away_span_sum / away_periods) if (
+                    cfg.pool_away_periods and away_periods) else (None, None)
+                _gradient_step(online, target, optimizer, buffer, cfg, center, *pooled)
+            if (it - start_iteration) % target_every == 0:
+                target.load_state_dict(online.state_dict())
+
+        done = (it + 1) * n
+        if on_progress is not None and report_every > 0 and (
+            done // report_every > (done - n) // report_every or it == iterations - 1
+        ):
+            progress = Progress(
+                steps=done,
+                steps_per_second=done / max(time.perf_counter() - started, 1e-9),
+                epsilon=epsilon,
+                reward_rate=experience_reward / max(experience_slots, 1) / reward_scale,
+                actions=greedy_actions(online, scenario),
+            )
+            checkpoints.append(progress)
+            on_progress(progress)
+
+    seconds = time.perf_counter() - started
+    weights = {name: t.detach().numpy().copy() for name, t in online.state_dict().items()}
+    return TrainResult(
+        actions=greedy_actions(online, scenario),
+        weights=weights,
+        config=cfg,
+        steps=iterations * n,
+        seconds=seconds,
+        reward_rate=experience_reward / max(experience_slots, 1) / reward_scale,
+        checkpoints=checkpoints,
+    )
+
+
+def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: torch.optim.Optimizer,
+                   buffer: ReplayBuffer, cfg: D3QLConfig, center: float,
+                   away_discount: float | None, away_span: float | None) -> float:
+    """One step on the squared TD error of a uniform mini-batch; returns the batch's mean TD error."""
+    s, a, r, discount, span, s_next = buffer.sample(cfg.batch_size, away_discount, away_span)
+    with torch.no_grad():
+        y = double_q_target(r, discount, span, online(s_next), target(s_next), center)
+    q = online(s).gather(1, a.unsqueeze(1)).squeeze(1)
+    td = y - q
+    loss = (td**2).mean()
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if cfg.grad_clip > 0:
+        nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
+    optimizer.step()
+    return float(td.detach().mean())
+
+
+def network_from_weights(weights: dict[str, NDArray[Any]], n_actions: int) -> DuelingQNetwork:
+    """Rebuild the online network from the arrays stored in `policy.npz`."""
+    hidden = int(weights["value.weight"].shape[1])
+    network = DuelingQNetwork(n_actions, hidden)
+    network.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in weights.items()})
+    return network.eval()
