@@ -26,6 +26,7 @@ COMMANDS = (
     "policies.commands.pretrain",
     "policies.commands.compare",
     "policies.commands.experiments",
+    "policies.commands.calibrate",
 )
 """Modules whose `register(subparsers)` adds a subcommand, in the order `--help` lists them."""
 
