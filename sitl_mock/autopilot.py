@@ -9,7 +9,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import random
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from sitl_mock.battery import Battery
 from sitl_mock.clock import WorldClock
 from sitl_mock.commands import ACCEPTED, execute
 from sitl_mock.control import open_control_channel
+from sitl_mock.draws import CommonDraws
 from sitl_mock.faults import Fault, FaultEffects, FaultSchedule
 from sitl_mock.flight import FlightController
 from sitl_mock.geodesy import Origin
@@ -75,10 +75,10 @@ class Autopilot:
         sc = config.scenario
         self.scenario = sc
         self.clock = WorldClock(config.speedup)
-        rng = random.Random(config.seed)
-        # Independent streams, so that e.g. a fault does not change the IoT draws.
-        self.iot = IoTNodes(sc, random.Random(rng.getrandbits(64)))
-        self.station = ChargingStation(sc, random.Random(rng.getrandbits(64)))
+        # Common random numbers: the draws depend on the seed and their key only, not on the policy.
+        draws = CommonDraws(config.seed)
+        self.iot = IoTNodes(sc, draws)
+        self.station = ChargingStation(sc, draws)
         self.route = RouteGeometry.of(sc)
         if config.start == "station":
             start_n, start_e = sc.flight.station_ned
@@ -207,7 +207,7 @@ class Autopilot:
         packets = []
         if over_route:
             self.slots_over_route += 1
-            drawn = self.iot.send(cell, slot, now)
+            drawn = self.iot.send(cell, slot, now, battery=self.station.swaps)
             if self.faults.iot_stopped(now):
                 self.packets_suppressed += len(drawn)
             else:

@@ -3,35 +3,39 @@
 The time from docking (landed, disarmed, within `DOCK_RADIUS_M` of the station) to the swap is
 N slots, N geometric on {1, 2, …} with mean z = charging.mean_slots, as in the model's CH(g).
 Arming or leaving before the swap cancels it; the next docking draws a fresh time.
+N is a common random number (`sitl_mock.draws`): the draw of the n-th swap (n = swaps done
+before it) at the a-th docking for it, the same for every policy flown with the seed.
 """
 
 from __future__ import annotations
 
 import math
-import random
 
 from policies.world.scenario import Scenario
+from sitl_mock.draws import CommonDraws
 
 DOCK_RADIUS_M = 2.0
 
 
 class ChargingStation:
-    def __init__(self, scenario: Scenario, rng: random.Random) -> None:
+    def __init__(self, scenario: Scenario, draws: CommonDraws) -> None:
         self.north, self.east = scenario.flight.station_ned
         self.mean_slots = scenario.charging.mean_slots
         self.slot_s = scenario.uav.slot_s
-        self.rng = rng
+        self.draws = draws
         self.swap_at: float | None = None
         self.docked_at: float | None = None
         self.swaps = 0
         self._swapped_while_docked = False
+        self._dockings = 0
+        """Dockings so far for the next swap (a cancelled one draws afresh)."""
 
-    def draw_slots(self) -> int:
-        """Geometric on {1, 2, …} with success probability 1/z (mean z)."""
+    def draw_slots(self, swap: int, docking: int = 0) -> int:
+        """The n-th swap's time at its a-th docking: geometric on {1, 2, …}, success 1/z (mean z)."""
         p = 1.0 / self.mean_slots
         if p >= 1.0:
             return 1
-        u = 1.0 - self.rng.random()  # in (0, 1]
+        u = 1.0 - self.draws.uniform("swap", swap, docking)  # in (0, 1]
         return max(1, math.ceil(math.log(u) / math.log(1.0 - p)))
 
     def distance(self, north: float, east: float) -> float:
@@ -50,12 +54,14 @@ class ChargingStation:
             return None  # one swap per visit
         if self.swap_at is None:
             self.docked_at = now
-            self.swap_at = now + self.draw_slots() * self.slot_s
+            self.swap_at = now + self.draw_slots(self.swaps, self._dockings) * self.slot_s
+            self._dockings += 1
         if now >= self.swap_at:
             assert self.docked_at is not None
             slots = round((self.swap_at - self.docked_at) / self.slot_s)
             self.swap_at = self.docked_at = None
             self.swaps += 1
+            self._dockings = 0
             self._swapped_while_docked = True
             return slots
         return None

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-import random
+import statistics
+from itertools import pairwise
 from types import SimpleNamespace
 
 import pytest
@@ -11,8 +12,9 @@ import pytest
 from policies.world.route import battery_fraction_per_unit, energy_units
 from policies.world.scenario import load
 from sitl_mock.battery import Battery, units_per_slot
+from sitl_mock.draws import CommonDraws
 from sitl_mock.faults import FaultError, parse_request, parse_schedule_entry
-from sitl_mock.iot import IoTNodes
+from sitl_mock.iot import IoTNodes, Packet
 from sitl_mock.kinematics import Limits, Motion, step
 from sitl_mock.link import LinkAddress
 from sitl_mock.px4_modes import FlightMode
@@ -111,8 +113,8 @@ def test_link_urls() -> None:
 
 
 def test_charging_time_is_geometric_with_mean_z() -> None:
-    station = ChargingStation(PAPER, random.Random(3))
-    draws = [station.draw_slots() for _ in range(40_000)]
+    station = ChargingStation(PAPER, CommonDraws(3))
+    draws = [station.draw_slots(swap) for swap in range(40_000)]
     z = PAPER.charging.mean_slots
     assert min(draws) == 1
     assert sum(draws) / len(draws) == pytest.approx(z, rel=4 * math.sqrt(z * (z - 1) / len(draws)) / z)
@@ -120,24 +122,96 @@ def test_charging_time_is_geometric_with_mean_z() -> None:
 
 
 def test_station_swaps_once_per_visit() -> None:
-    station = ChargingStation(PAPER, random.Random(1))
+    station = ChargingStation(PAPER, CommonDraws(1))
     n, e = PAPER.flight.station_ned
     assert station.step(0.0, n, e, landed=True, armed=False, full=True) is None  # full: nothing to do
     results = [station.step(t * 0.5, n, e, landed=True, armed=False, full=False) for t in range(400)]
     swaps = [r for r in results if r is not None]
     assert len(swaps) == 1 and station.swaps == 1
+    assert swaps[0] == station.draw_slots(0)
     assert station.step(300.0, n + 5, e, landed=True, armed=False, full=False) is None  # off the pad
 
 
-def test_nodes_are_seeded_and_send_at_rate() -> None:
-    a, b = IoTNodes(PAPER, random.Random(9)), IoTNodes(PAPER, random.Random(9))
-    draws_a = [a.send(2, slot, float(slot)) for slot in range(2000)]
-    assert draws_a == [b.send(2, slot, float(slot)) for slot in range(2000)]
+def dock_until_swapped(station: ChargingStation, t: float) -> tuple[int, float]:
+    """Dock at time t until the swap; (slots it took, the time after leaving the pad)."""
+    n, e = PAPER.flight.station_ned
+    while (slots := station.step(t, n, e, landed=True, armed=False, full=False)) is None:
+        t += 0.25
+    station.step(t + 0.25, n, e, landed=True, armed=True, full=True)  # armed: off the charger
+    return slots, t + 0.5
+
+
+def test_the_nth_swap_takes_the_same_time_whenever_it_comes() -> None:
+    """Swap times are keyed by the swap's number: another flight (docking at other times, after a
+    cancelled docking, on another pad) sees the n-th swap take the same slots."""
+    early, late = ChargingStation(PAPER, CommonDraws(11)), ChargingStation(PAPER, CommonDraws(11))
+    n, e = PAPER.flight.station_ned
+    t_early, t_late = 0.0, 37.3
+    took_early, took_late = [], []
+    for swap in range(12):
+        slots, t_early = dock_until_swapped(early, t_early + 5.0)
+        took_early.append(slots)
+        # The late flight first docks and leaves before its swap: that docking draws afresh, and the
+        # swap it then waits for is the same one as the early flight's.
+        late.step(t_late, n, e, landed=True, armed=False, full=False)
+        late.step(t_late + 0.25, n, e, landed=True, armed=True, full=False)
+        slots, t_late = dock_until_swapped(late, t_late + 13.0 + 7.1 * swap)
+        took_late.append(slots)
+    assert took_late == [late.draw_slots(swap, docking=1) for swap in range(12)]
+    assert took_early == [early.draw_slots(swap) for swap in range(12)]
+    assert len(set(took_early)) > 3  # not a constant
+    other_seed = ChargingStation(PAPER, CommonDraws(12))
+    assert [other_seed.draw_slots(swap) for swap in range(12)] != took_early
+
+
+def test_nodes_send_at_rate_and_number_their_packets() -> None:
+    nodes = IoTNodes(PAPER, CommonDraws(9))
+    draws = [nodes.send(2, slot, float(slot)) for slot in range(2000)]
     k, p = PAPER.iot.nodes_per_cell[2], PAPER.iot.p[2]
-    total = sum(len(d) for d in draws_a)
+    total = sum(len(d) for d in draws)
     assert abs(total - 2000 * k * p) <= 4 * math.sqrt(2000 * k * p * (1 - p))
-    assert [pk.seq for d in draws_a for pk in d if pk.node_index == 0] == list(range(
-        sum(pk.node_index == 0 for d in draws_a for pk in d)))
+    assert [pk.seq for d in draws for pk in d if pk.node_index == 0] == list(range(
+        sum(pk.node_index == 0 for d in draws for pk in d)))
+    # Independent across slots: node 0's sends in consecutive slots are uncorrelated.
+    sends = [any(pk.node_index == 0 for pk in d) for d in draws]
+    both = sum(a and b for a, b in pairwise(sends)) / (len(sends) - 1)
+    assert both == pytest.approx(p * p, abs=4 * math.sqrt(p * p * (1 - p * p) / len(sends)))
+
+
+def sent_nodes(packets: list[Packet]) -> set[int]:
+    return {pk.node_index for pk in packets}
+
+
+def test_packets_are_common_random_numbers_per_battery_and_slot() -> None:
+    """Two flights with one seed: the k-th slot over the route on battery n draws the same
+    uniforms, however many slots each flew on earlier batteries and wherever it was."""
+    a, b = IoTNodes(PAPER, CommonDraws(4)), IoTNodes(PAPER, CommonDraws(4))
+    for slot in range(7):  # battery 0: a flies 7 slots over cell 0, b 23 over cell 3
+        a.send(0, slot, float(slot), battery=0)
+    for slot in range(23):
+        b.send(3, slot, float(slot), battery=0)
+    on_a = [a.send(2, 100 + k, 0.0, battery=1) for k in range(40)]
+    on_b = [b.send(2, 300 + k, 0.0, battery=1) for k in range(40)]
+    assert [sent_nodes(x) for x in on_a] == [sent_nodes(x) for x in on_b]
+    # In another cell at the same (n, k), the same uniforms: a sparser cell sends from a subset.
+    c = IoTNodes(PAPER, CommonDraws(4))
+    on_c = [c.send(0, k, 0.0, battery=1) for k in range(40)]
+    assert all(sent_nodes(x) <= sent_nodes(y) for x, y in zip(on_c, on_a, strict=True))
+    assert sum(map(len, on_c)) < sum(map(len, on_a))
+    # Another seed draws otherwise.
+    d = IoTNodes(PAPER, CommonDraws(5))
+    assert [sent_nodes(d.send(2, k, 0.0, battery=1)) for k in range(40)] != [sent_nodes(x) for x in on_a]
+
+
+def test_common_draws_are_uniform_and_keyed() -> None:
+    draws = CommonDraws(0)
+    us = [draws.uniform("x", i) for i in range(20_000)]
+    assert all(0.0 <= u < 1.0 for u in us)
+    assert statistics.fmean(us) == pytest.approx(0.5, abs=4 * math.sqrt(1 / 12 / len(us)))
+    assert sum(u < 0.1 for u in us) / len(us) == pytest.approx(0.1, abs=0.01)
+    assert draws.uniform("x", 3) == CommonDraws(0).uniform("x", 3)
+    assert len({draws.uniform("x", 3), draws.uniform("y", 3), draws.uniform("x", 3, 0),
+                CommonDraws(1).uniform("x", 3)}) == 4
 
 
 def test_motion_respects_acceleration_and_speed_limits() -> None:
