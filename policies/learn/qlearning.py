@@ -12,8 +12,20 @@ the last decision straight to the return point with the sampled discount `γ^(2+
 unbiased too, but the random charging time then puts a variance of order `(0.1·V)²` into every
 target before depletion; learning `V(CH g)` averages it out.)
 
-Many environments step at once; when several update the same (s, a) in one step, their
-temporal differences are averaged into one update, so a batch never multiplies the step size.
+Many environments step at once; when `k` of them update the same (s, a) in one step, the pair
+moves as `k` successive updates towards the batch's mean target would move it:
+`Q ← Q + (1 − (1 − β)^k)·(mean target − Q)`. The step stays below 1 however large the batch (a
+batch never overshoots), and a state that many environments visit together still counts each
+visit (an average of the `k` temporal differences taken as one update would count them once).
+
+**Restarts.** `value_start` judges the policy from the start state (0, E), but the task is
+continuing: after the first battery the UAV returns wherever it left the route, and on a world
+whose speed costs equal the locations advanced, `g + e` is fixed within a battery, so the start
+state's chain of states is one of `G` and the learner rarely sees it again. Every environment is
+therefore put back at (0, E) every `restart_every` slots (after the slot's update, so every
+target is still the true successor's: Q-learning is off-policy and only the states visited
+change), with the restarts staggered evenly across the batch so that the start chain is flown at
+every moment of training, not by the whole batch at once.
 """
 
 from __future__ import annotations
@@ -55,8 +67,12 @@ class QLearningConfig:
     """Fraction of the training steps over which ε falls linearly from epsilon_start to epsilon_end."""
     envs: int = 256
     """Simulated UAVs stepped together."""
-    q_init: float = 0.0
-    """Initial value of every table entry."""
+    q_init: float | None = None
+    """Initial value of every table entry; None: Ω / (1 − γ), see `initial_value`."""
+    restart_every: int = 1000
+    """Slots between restarts of each environment at (0, E), staggered across the batch (0: never)."""
+    restart_stagger: bool = True
+    """Spread the restarts evenly over the interval; False restarts the whole batch at once."""
     eval_every: int = 0
     """Record the greedy policy's exact figures every this many environment steps (0: 20 points)."""
 
@@ -78,6 +94,8 @@ class QLearningResult:
     """Environment steps taken (slots summed over the batch)."""
     updates: int
     """Table updates made."""
+    visits: NDArray[np.int64]
+    """How many times each (g, e, a) was flown, shape (G, E+1, A)."""
     seconds: float
     curve: list[CurvePoint] = field(default_factory=list)
     config: QLearningConfig = field(default_factory=QLearningConfig)
@@ -118,7 +136,8 @@ def train(
     rng = np.random.default_rng(int(agent_seed))
     G, E, A = scenario.G, scenario.E, scenario.A
     n_pairs = G * (E + 1) * A
-    q = np.full((G, E + 1, A), config.q_init)
+    q_init = initial_value(scenario, gamma) if config.q_init is None else config.q_init
+    q = np.full((G, E + 1, A), q_init)
     q_flat = q.reshape(-1)
     visits = np.zeros(n_pairs, dtype=np.int64)
 
@@ -126,9 +145,13 @@ def train(
     n_flying = G * (E + 1)
     # The values of the states that take no decision, by state index (see policies.world.model); only
     # the depleted (g, 0) and charging CH(g) entries are used.
-    v_rest = np.full(n_flying + G, config.q_init)
+    v_rest = np.full(n_flying + G, q_init)
     v_visits = np.zeros(n_flying + G, dtype=np.int64)
 
+    if config.restart_every < 0:
+        raise ValueError(f"restart_every must be >= 0, got {config.restart_every}")
+    # Environment i restarts at the slots t with (t + phase_i) % restart_every == 0, t > 0.
+    phase = restart_phases(n, config.restart_every) if config.restart_stagger else np.zeros(n, dtype=np.int64)
     iterations = -(-steps // n)
     eval_every = config.eval_every or max(n, steps // 20)
     next_eval = eval_every
@@ -162,6 +185,8 @@ def train(
         rest = np.flatnonzero(~deciding)
         if len(rest):
             updates += _update(v_rest, v_visits, state[rest], target[rest], config)
+        if config.restart_every:
+            sim.reset((it + 1 + phase) % config.restart_every == 0)
         bar.update(n)
 
         if done + n >= next_eval or it == iterations - 1:
@@ -177,22 +202,45 @@ def train(
         policy=greedy_policy(q),
         steps=iterations * n,
         updates=updates,
+        visits=visits.reshape(G, E + 1, A),
         seconds=time.perf_counter() - start,
         curve=curve,
         config=config,
     )
 
 
+def restart_phases(envs: int, every: int) -> IntArray:
+    """Phase of each environment's restarts: env i restarts at slots t > 0 with (t + phase_i) % every == 0.
+
+    Spread evenly over the interval, so that about envs / every environments restart in any slot.
+    """
+    if every <= 0:
+        return np.zeros(envs, dtype=np.int64)
+    return (np.arange(envs, dtype=np.int64) * every) // envs
+
+
+def initial_value(scenario: Scenario, gamma: float) -> float:
+    """Ω / (1 − γ): the value of earning the flight reward Ω every slot, the scale of every value.
+
+    Chosen by measurement (bench/qlearning_restarts.py, docs/learning.md): a table started at 0
+    sits far below every value, so an action tried once looks better than one never tried and
+    the greedy policy keeps what it met first; started at the largest slot reward ÷ (1 − γ) it sits
+    far above, and the many pairs updated only a few times in a budget keep inflated, noisy
+    values. Ω / (1 − γ) needs no knowledge of p and is within a few tens of percent of the values.
+    """
+    return scenario.reward.omega / (1.0 - gamma)
+
+
 def _update(
     q_flat: FloatArray, visits: NDArray[np.int64], pair: IntArray, target: FloatArray, config: QLearningConfig
 ) -> int:
-    """One averaged update per distinct (s, a) pair; returns how many pairs were updated."""
+    """One update per distinct (s, a) pair, worth its k visits; returns how many pairs were updated."""
     unique, inverse, counts = np.unique(pair, return_inverse=True, return_counts=True)
     td = np.bincount(inverse, weights=target - q_flat[pair], minlength=len(unique)) / counts
     if config.lr_schedule == "visits":
         lr = config.lr * (1.0 + visits[unique] / config.lr_visits) ** (-config.lr_power)
     else:
         lr = np.full(len(unique), config.lr)
-    q_flat[unique] += lr * td
+    q_flat[unique] += (1.0 - (1.0 - lr) ** counts) * td
     visits[unique] += counts
     return len(unique)

@@ -41,10 +41,12 @@ class BatchSimulator:
         self.e = np.full(n, sc.E, dtype=np.int64)
         self.is_charging = np.zeros(n, dtype=bool)
 
-    def reset(self) -> None:
-        self.g[:] = 0
-        self.e[:] = self.scenario.E
-        self.is_charging[:] = False
+    def reset(self, which: NDArray[np.bool_] | None = None) -> None:
+        """Put every environment (or those where `which` is true) back at the start state (0, E)."""
+        at = slice(None) if which is None else np.asarray(which, dtype=bool)
+        self.g[at] = 0
+        self.e[at] = self.scenario.E
+        self.is_charging[at] = False
 
     # -- what agents see ----------------------------------------------------------------------
     def observations(self) -> IntArray:
