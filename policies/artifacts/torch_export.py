@@ -76,7 +76,7 @@ def write_onnx(artifact: PolicyArtifact, out: str | Path) -> Path:
     except ImportError:
         raise ArtifactError(
             "ONNX export needs the 'onnx' and 'onnxscript' packages: "
-            "pip install -e '.[bench]' (or pip install onnx onnxscript)"
+            "pip install -e '.[dev]' (or pip install onnx onnxscript)"
         ) from None
     module = exported_module(artifact)
     assert artifact.scenario is not None

@@ -71,8 +71,8 @@ def test_torchscript_round_trip(artifact, tmp_path, tiny):
 
 
 def test_onnx_round_trip(artifact, tmp_path, tiny):
-    pytest.importorskip("onnx", reason="ONNX export needs the bench extra")
-    ort = pytest.importorskip("onnxruntime", reason="running the ONNX file needs the bench extra")
+    import onnxruntime as ort  # the dev extra installs it: this test runs on every landing, never skips
+
     out = tmp_path / "policy.onnx"
     assert export(artifact, "onnx", out) == 0
     session = ort.InferenceSession(str(out))
