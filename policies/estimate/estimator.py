@@ -313,6 +313,12 @@ class FlightEstimator:
                 "slots": list(s.slots), "away": asdict(s.away), "energy": [asdict(e) for e in s.energy],
                 "excluded": dict(s.excluded), "records": self.records}
 
+    def snapshot(self) -> FlightEstimator:
+        """A copy of what was learned (not the slots in progress), for a worker thread to plan from."""
+        copy = FlightEstimator(self.scenario, self.prior, confidence=self.confidence, band_m=self.band_m)
+        copy.restore(self.state())
+        return copy
+
     def restore(self, state: Mapping[str, Any]) -> None:
         """Go on from a saved `state()` (same scenario shape); refuses one that does not fit."""
         if state.get("version") != STATE_VERSION or state.get("cells") != self.scenario.N \

@@ -1,0 +1,110 @@
+"""Re-planning from estimates: the believed world for an exploration rule, and its exact optimum.
+
+`believed_world` is the prior scenario with the estimator's time away and energy per level
+(`policies.estimate.calibrated`) and p chosen by the exploration rule:
+
+- `certainty` (certainty equivalence): p = the posterior mean;
+- `optimism`: p = the upper end of each cell's credible interval (optimism in the face of
+  uncertainty: a cell believed richer is flown slower, hence observed more);
+- `sampling` (posterior / Thompson sampling): p drawn from each cell's Beta posterior.
+
+`replan` solves the believed world's average-reward optimum exactly (`policies.exact.solver`) and
+says what it predicts. docs/adaptive.md gives the measurement that chose the companion's rule.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from policies.estimate import Estimates, FlightEstimator, calibrated
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average
+from policies.world.model import IntArray, Model
+from policies.world.scenario import Scenario, from_dict
+
+Rule = Literal["certainty", "optimism", "sampling"]
+RULES: tuple[Rule, ...] = ("certainty", "optimism", "sampling")
+DEFAULT_RULE: Rule = "certainty"
+
+Solver = Callable[[Scenario], IntArray]
+"""The optimum of a world: a table actions[g, e]."""
+Evaluator = Callable[[Scenario, IntArray], float]
+"""The exact long-run gain of a table in a world."""
+
+
+def solve_optimum(scenario: Scenario) -> IntArray:
+    return solve_average(Model(scenario)).policy
+
+
+def exact_gain(scenario: Scenario, actions: IntArray) -> float:
+    return exact_figures(scenario, actions).gain
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A table to fly, the world it was solved for, and what it predicts there."""
+
+    actions: IntArray
+    world: Scenario
+    predicted_gain: float
+    """Exact gain of `actions` in `world` (the believed world)."""
+    rule: Rule
+    estimates: Estimates
+    cpu_s: float
+    """CPU seconds of the solve and its evaluation (the thread's own time)."""
+    wall_s: float
+
+    def event(self) -> dict[str, Any]:
+        """What a policy change tells the world (the companion's `policy_update` MQTT event)."""
+        e = self.estimates
+        return {
+            "rule": self.rule,
+            "predicted_gain": round(self.predicted_gain, 6),
+            "p_estimate": [round(p, 6) for p in e.p],
+            "p_interval": [[round(lo, 6), round(hi, 6)] for lo, hi in e.p_interval],
+            "p_planned": [round(p, 6) for p in self.world.iot.p],
+            "cell_slots": [c.slots for c in e.cells],
+            "away_slots": _running(e.away_slots),
+            "energy_per_slot": [_running(x) for x in e.energy],
+            "charging_mean_slots": round(self.world.charging.mean_slots, 6),
+            "energy_cost": list(self.world.uav.energy_cost),
+            "excluded": e.excluded,
+            "cpu_s": round(self.cpu_s, 4),
+        }
+
+
+def _running(x: Any) -> dict[str, Any]:
+    return {"mean": round(x.mean, 6), "low": None if x.low is None else round(x.low, 6),
+            "high": None if x.high is None else round(x.high, 6), "samples": x.samples}
+
+
+def believed_world(prior: Scenario, estimator: FlightEstimator, rule: Rule, rng: random.Random) -> Scenario:
+    estimates = estimator.estimates()
+    world = calibrated(prior, estimates, name=f"{prior.name}-believed")
+    if rule == "certainty":
+        return world
+    if rule == "optimism":
+        p = [c.high for c in estimates.cells]
+    elif rule == "sampling":
+        p = [rng.betavariate(a, b) for a, b in estimator.posterior()]
+    else:
+        raise ValueError(f"unknown exploration rule {rule!r} (expected one of {', '.join(RULES)})")
+    d = world.to_dict()
+    d["iot"]["p"] = [min(max(float(x), 0.0), 1.0) for x in p]
+    return from_dict(d, source=world.source)
+
+
+def replan(prior: Scenario, estimator: FlightEstimator, rule: Rule = DEFAULT_RULE, *,
+           rng: random.Random | None = None, solve: Solver = solve_optimum,
+           evaluate: Evaluator = exact_gain) -> Plan:
+    """The believed world's exact optimum (call it in a worker: on `paper` it takes ~0.1 s of CPU)."""
+    cpu, wall = time.thread_time(), time.perf_counter()
+    world = believed_world(prior, estimator, rule, rng or random.Random(0))
+    actions = solve(world)
+    gain = evaluate(world, actions)
+    return Plan(actions, world, gain, rule, estimator.estimates(), time.thread_time() - cpu,
+                time.perf_counter() - wall)
