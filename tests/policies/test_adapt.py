@@ -48,7 +48,8 @@ def test_each_rule_believes_its_own_p() -> None:
     estimator.observe_all(flight.fly_cycle(solve_optimum(tiny)).records)
     e = estimator.estimates()
     assert believed_world(tiny, estimator, "certainty", random.Random(0)).iot.p == e.p
-    assert believed_world(tiny, estimator, "optimism", random.Random(0)).iot.p == tuple(c.high for c in e.cells)
+    optimistic = believed_world(tiny, estimator, "optimism", random.Random(0)).iot.p
+    assert optimistic == tuple(c.high for c in e.cells)
     a = believed_world(tiny, estimator, "sampling", random.Random(5)).iot.p
     assert a == believed_world(tiny, estimator, "sampling", random.Random(5)).iot.p != e.p
     with pytest.raises(ValueError, match="unknown exploration rule"):
