@@ -61,7 +61,7 @@ class ModelFlight:
             e = max(e - s.uav.energy_cost[a], 0)
             self.g = (self.g + s.advance[a]) % s.G
             self.slot += 1
-        cycle.records.append({"slot": self.slot, "kind": "depleted", "energy": 0})
+        cycle.records.append({"slot": self.slot, "kind": "depleted", "global_location": self.g, "energy": 0})
         self.slot += 1
         rng = random.Random(f"{self.seed}:{self.cycles}:swap")
         self.cycles += 1

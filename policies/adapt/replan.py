@@ -69,6 +69,7 @@ class Plan:
             "p_planned": [round(p, 6) for p in self.world.iot.p],
             "cell_slots": [c.slots for c in e.cells],
             "away_slots": _running(e.away_slots),
+            "swap_slots": _running(e.swap_slots),
             "energy_per_slot": [_running(x) for x in e.energy],
             "charging_mean_slots": round(self.world.charging.mean_slots, 6),
             "energy_cost": list(self.world.uav.energy_cost),

@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
 
 def summary(estimates: Estimates) -> dict[str, Any]:
     return {"p_estimate": list(estimates.p), "p_interval": [list(i) for i in estimates.p_interval],
-            "away_slots": estimates.away_slots.mean, "energy_per_slot": [e.mean for e in estimates.energy],
+            "away_slots": estimates.away_slots.mean, "swap_slots": estimates.swap_slots.mean,
+            "energy_per_slot": [e.mean for e in estimates.energy],
             "excluded": estimates.excluded}
 
 
@@ -100,6 +101,7 @@ def text(estimates: Estimates) -> str:
         lines.append(f"cell {c.cell}: p = {c.mean:.4f}  [{c.low:.4f}, {c.high:.4f}]  "
                      f"({c.slots} slots x {c.nodes} nodes, {c.packets} packets; prior {c.prior_mean:.4f})")
     lines.append("away per charge: " + _running(estimates.away_slots, "slots", "charges"))
+    lines.append("swap time (z): " + _running(estimates.swap_slots, "slots", "charges"))
     for a, e in enumerate(estimates.energy):
         lines.append(f"energy at level {a}: " + _running(e, "units/slot", "slots"))
     if estimates.excluded:

@@ -2,8 +2,9 @@
 
 The calibrated scenario is the prior scenario with
 - `iot.p` = the posterior mean of each cell;
-- `charging.mean_slots` = z such that a charge takes what was measured: in the model a charge is the
-  depleted slot plus CH(g) for z slots on average, so z = mean slots away − 1 (at least 1);
+- `charging.mean_slots` = the measured swap time (the time away less the world's flight out and
+  back; in the paper's world a charge is the depleted slot plus CH(g) for z slots, so z = mean slots
+  away − 1), at least 1;
 - `uav.energy_cost` = the measured units per slot at each level, rounded to the model's whole units
   (at least 1); a level never flown keeps the prior's cost.
 Everything else (route, reward, learning, flight) is the prior's.
@@ -24,8 +25,8 @@ def calibrated(prior: Scenario, estimates: Estimates, name: str | None = None) -
     d = prior.to_dict()
     d["name"] = name or f"{prior.name}-calibrated"
     d["iot"]["p"] = [float(p) for p in estimates.p]
-    if estimates.away_slots.samples > 0:
-        d["charging"]["mean_slots"] = max(estimates.away_slots.mean - 1.0, 1.0)
+    if estimates.swap_slots.samples > 0:
+        d["charging"]["mean_slots"] = max(estimates.swap_slots.mean, 1.0)
     d["uav"]["energy_cost"] = [
         max(1, round(e.mean)) if e.samples > 0 else cost
         for e, cost in zip(estimates.energy, prior.uav.energy_cost, strict=True)

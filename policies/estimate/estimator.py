@@ -7,7 +7,10 @@ docs/adaptive.md), used online by the companion (`companion fly --adapt`) and of
 - **p per cell**: Beta–Binomial. A slot flown over cell c with K_c nodes is K_c Bernoulli trials,
   its d packets the successes; the posterior is Beta(α₀ + Σd, β₀ + Σ(K_c − d)). Point estimate:
   the posterior mean; interval: the equal-tailed credible interval.
-- **time away** (slots from the depleted slot to the slot the route resumes, per charge) and
+- **time away** (slots from the depleted slot to the slot the route resumes, per charge), and the
+  **swap time** it holds: the time away less what the world states for the flight out and back
+  from where the UAV left (`overhead(g)`; 1 in the paper's world, the depleted slot, so that the
+  swap time is its z), and
   **energy per slot at each speed level** (the drop of the energy reading over one slot flown at
   that level): running means with a normal-approximation interval over the samples.
 
@@ -26,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from statistics import NormalDist
 from typing import Any
@@ -55,7 +58,7 @@ class Prior:
 
     alpha: tuple[float, ...]
     beta: tuple[float, ...]
-    away_slots: float
+    swap_slots: float
     energy_cost: tuple[float, ...]
     description: str
 
@@ -71,14 +74,14 @@ class Prior:
             alpha.append(max(w * p, 1e-3))
             beta.append(max(w * (1.0 - p), 1e-3))
         what = "one slot per cell" if weight is None else f"{weight:g} node-slots per cell"
-        return cls(tuple(alpha), tuple(beta), 1.0 + scenario.z, tuple(map(float, scenario.uav.energy_cost)),
+        return cls(tuple(alpha), tuple(beta), scenario.z, tuple(map(float, scenario.uav.energy_cost)),
                    f"scenario {scenario.name} ({what})")
 
     @classmethod
     def uniform(cls, scenario: Scenario) -> Prior:
         """Beta(1, 1) for every cell; away and energy as the scenario says until measured."""
         n = scenario.N
-        return cls((1.0,) * n, (1.0,) * n, 1.0 + scenario.z, tuple(map(float, scenario.uav.energy_cost)),
+        return cls((1.0,) * n, (1.0,) * n, scenario.z, tuple(map(float, scenario.uav.energy_cost)),
                    "uniform Beta(1, 1)")
 
 
@@ -108,6 +111,9 @@ class RunningEstimate:
 class Estimates:
     cells: tuple[CellEstimate, ...]
     away_slots: RunningEstimate
+    """Slots away per charge, the depleted slot included."""
+    swap_slots: RunningEstimate
+    """The time away less the world's flight out and back: the swap time z as measured."""
     energy: tuple[RunningEstimate, ...]
     excluded: dict[str, int]
     confidence: float
@@ -168,6 +174,7 @@ class _State:
     trials: list[int]
     slots: list[int]
     away: _Sums = field(default_factory=_Sums)
+    swap: _Sums = field(default_factory=_Sums)
     energy: list[_Sums] = field(default_factory=list)
     excluded: Counter[str] = field(default_factory=Counter)
 
@@ -176,7 +183,7 @@ class FlightEstimator:
     """Feed it slot-log records with `observe`; read `estimates()` at any time (cheap)."""
 
     def __init__(self, scenario: Scenario, prior: Prior | None = None, *, confidence: float = 0.95,
-                 band_m: float = DEFAULT_BAND_M) -> None:
+                 band_m: float | None = None, overhead: Callable[[int], int] | None = None) -> None:
         if not 0.0 < confidence < 1.0:
             raise EstimateError(f"confidence must be in (0, 1), got {confidence!r}")
         self.scenario = scenario
@@ -184,12 +191,13 @@ class FlightEstimator:
         if len(self.prior.alpha) != scenario.N or len(self.prior.energy_cost) != scenario.A:
             raise EstimateError(f"prior {self.prior.description!r} does not fit scenario {scenario.name}")
         self.confidence = confidence
-        self.band_m = band_m
+        self.band_m = band_m if band_m is not None else getattr(scenario.iot, "radio_range_m", DEFAULT_BAND_M)
+        self.overhead = overhead if overhead is not None else _paper_overhead
         n = scenario.N
         self._s = _State([0] * n, [0] * n, [0] * n, energy=[_Sums() for _ in range(scenario.A)])
         self._routes: dict[int, _Route] = {}
         self._last: _Route | None = None
-        self._depleted_at: int | None = None
+        self._depleted_at: tuple[int, int] | None = None  # slot, global location
         self.records = 0
 
     # -- feeding -----------------------------------------------------------------------------------
@@ -210,7 +218,9 @@ class FlightEstimator:
         elif kind == "depleted":
             self._last = None  # the reading at depletion is clipped at 0: no energy sample
             self._s.excluded["energy_at_depletion"] += 1
-            self._depleted_at = _int(record, "slot")
+            g = record.get("global_location")
+            left = g if isinstance(g, int) and 0 <= g < self.scenario.G else -1
+            self._depleted_at = (_int(record, "slot"), left)
         elif kind in ("away", "no_state"):
             self._last = None
         else:
@@ -235,7 +245,12 @@ class FlightEstimator:
                       level if isinstance(level, int) and 0 <= level < s.A else None,
                       off_band, "battery_unknown" not in faults)
         if self._depleted_at is not None:
-            self._s.away.add(slot - self._depleted_at)
+            left_slot, left_g = self._depleted_at
+            self._s.away.add(slot - left_slot)
+            if left_g < 0:
+                self._s.excluded["swap_location_unknown"] += 1
+            else:
+                self._s.swap.add(slot - left_slot - self.overhead(left_g))
             self._depleted_at = None
         last = self._last
         if last is not None and last.slot == slot - 1 and last.level is not None:
@@ -291,7 +306,8 @@ class FlightEstimator:
         z = NormalDist().inv_cdf(1.0 - tail)
         return Estimates(
             cells=tuple(cells),
-            away_slots=s.away.estimate(pr.away_slots, z),
+            away_slots=s.away.estimate(pr.swap_slots + 1.0, z),  # until measured: the paper's 1 + z
+            swap_slots=s.swap.estimate(pr.swap_slots, z),
             energy=tuple(e.estimate(pr.energy_cost[a], z) for a, e in enumerate(s.energy)),
             excluded=dict(sorted(s.excluded.items())),
             confidence=self.confidence,
@@ -310,7 +326,8 @@ class FlightEstimator:
         s = self._s
         return {"version": STATE_VERSION, "scenario": self.scenario.name, "cells": self.scenario.N,
                 "levels": self.scenario.A, "packets": list(s.packets), "trials": list(s.trials),
-                "slots": list(s.slots), "away": asdict(s.away), "energy": [asdict(e) for e in s.energy],
+                "slots": list(s.slots), "away": asdict(s.away), "swap": asdict(s.swap),
+                "energy": [asdict(e) for e in s.energy],
                 "excluded": dict(s.excluded), "records": self.records}
 
     def snapshot(self) -> FlightEstimator:
@@ -327,11 +344,16 @@ class FlightEstimator:
                                 f"(cells {state.get('cells')}, levels {state.get('levels')})")
         try:
             self._s = _State([int(x) for x in state["packets"]], [int(x) for x in state["trials"]],
-                             [int(x) for x in state["slots"]], _Sums(**state["away"]),
+                             [int(x) for x in state["slots"]], _Sums(**state["away"]), _Sums(**state["swap"]),
                              [_Sums(**e) for e in state["energy"]], Counter(state["excluded"]))
             self.records = int(state["records"])
         except (KeyError, TypeError, ValueError) as exc:
             raise EstimateError(f"saved estimates are malformed ({exc})") from None
+
+
+def _paper_overhead(_g: int) -> int:
+    """The paper's world: a charge is the depleted slot, then CH(g) for the swap's z slots."""
+    return 1
 
 
 def _int(record: Mapping[str, Any], key: str) -> int:

@@ -112,7 +112,7 @@ def test_time_away_and_energy_per_level() -> None:
     tiny = load("tiny")
     est = FlightEstimator(tiny)
     log = [route(1, 0, 6, 1), route(2, 0, 4, 0), route(3, 0, 3, 1), route(4, 0, 1, 0),
-           {"slot": 5, "kind": "depleted", "energy": 0}]
+           {"slot": 5, "kind": "depleted", "global_location": 4, "energy": 0}]
     log += [{"slot": k, "kind": "away"} for k in range(6, 12)]
     log += [route(12, 0, 12, 1), route(13, 1, 10, 0), route(14, 1, 9, 1), route(15, 1, 7, 0),
             {"slot": 16, "kind": "no_state"}, route(17, 1, 6, 0),
@@ -120,6 +120,7 @@ def test_time_away_and_energy_per_level() -> None:
     est.observe_all(log)
     e = est.estimates()
     assert (e.away_slots.samples, e.away_slots.mean) == (1, 7.0) and e.away_slots.low is None
+    assert (e.swap_slots.samples, e.swap_slots.mean) == (1, 6.0)  # less the depleted slot
     # level 1: 6→4, 3→1, 12→10, 9→7; level 0: 4→3, 10→9 (1→depleted clipped; 17, 18 battery
     # unknown; 3→4 rose)
     assert (e.energy[1].samples, e.energy[1].mean) == (4, 2.0)
@@ -170,7 +171,7 @@ def test_calibrated_scenario_carries_the_estimates() -> None:
     tiny = load("tiny")
     est = FlightEstimator(tiny, Prior.uniform(tiny))
     est.observe_all([route(1, 0, 12, 1), packets(1, 2), route(2, 0, 9, 0), packets(2, 0),
-                     {"slot": 3, "kind": "depleted", "energy": 0}, route(13, 0, 12, 0)])
+                     {"slot": 3, "kind": "depleted", "global_location": 0, "energy": 0}, route(13, 0, 12, 0)])
     world = calibrated(tiny, est.estimates())
     assert world.iot.p == est.estimates().p
     assert world.charging.mean_slots == 9.0  # 10 slots away − the depleted slot
@@ -202,3 +203,14 @@ def test_calibrate_names_the_bad_line(tmp_path: Path, capsys: pytest.CaptureFixt
     assert f"{log}:2" in err and "'packets' must be an integer" in err
     assert main(["calibrate", str(tmp_path / "none.jsonl"), "--scenario", "tiny"]) == 2
     assert "no such slot log" in capsys.readouterr().err
+
+
+def test_swap_time_is_the_time_away_less_the_worlds_flight_out_and_back() -> None:
+    tiny = load("tiny")
+    est = FlightEstimator(tiny, overhead=lambda g: 10 + g)
+    est.observe_all([route(1, 0, 1, 0), {"slot": 2, "kind": "depleted", "global_location": 3, "energy": 0},
+                     route(30, 0, 12, 0), {"slot": 31, "kind": "depleted", "energy": 0}, route(40, 0, 12, 0)])
+    e = est.estimates()
+    assert (e.away_slots.samples, e.swap_slots.samples, e.swap_slots.mean) == (2, 1, 28 - 13)
+    assert e.excluded["swap_location_unknown"] == 1
+    assert calibrated(tiny, e).charging.mean_slots == 15.0
