@@ -22,7 +22,7 @@ def register(subparsers: Subparsers) -> None:
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..K-1 per learner and z (default 3)")
     p.add_argument("--steps", type=int, default=50_000, help="environment steps per run (default 50000)")
     p.add_argument("--z", type=float, nargs="+", default=[5.0, 10.0, 15.0, 20.0, 25.0, 30.0],
-                   help="mean charging times (default 5 10 15 20 25 30; 10 gives Fig. 2 and 3)")
+                   help="mean charging times (default 5 10 15 20 25 30; the one nearest 10 makes Fig. 2, 3)")
     p.add_argument("--curve-every", type=int, default=1_000, metavar="STEPS",
                    help="steps between points of the learning curves")
     p.set_defaults(handler=run)
@@ -38,6 +38,6 @@ def run(args: argparse.Namespace) -> int:
                               z_values=args.z, curve_every=args.curve_every,
                               log=lambda line: print(line, file=sys.stderr))
     for claim in results["claims"]:
-        print(f"{claim['verdict']:>14}: {claim['claim']} — {claim['measured']}")
+        print(f"{claim['verdict']:>14}: {claim['claim']} — {claim['measured']} ({claim['threshold']})")
     print(f"report: {args.out / 'report.md'}")
     return 0

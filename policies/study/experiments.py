@@ -30,18 +30,20 @@ from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import Figures, exact_figures
 from policies.exact.solver import solve_average, solve_discounted
 from policies.learn import d3ql, qlearning
+from policies.study.claims import claims, gain_at
 from policies.study.compare import AVERAGE_GAMMA
 from policies.study.seed_statistics import iqm
 from policies.world.model import IntArray, Model
-from policies.world.scenario import Scenario
+from policies.world.scenario import Scenario, resolve
 
 Z_VALUES = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
 CURVE_Z = 10.0
+"""Fig. 2 and Fig. 3 are made at the z measured closest to this (the paper's)."""
 LEARNERS = ("d3ql", "d3ql-average", "qlearning")
 LABELS = {
-    "d3ql": "D3QL (γ = 0.9, paper)",
+    "d3ql": "D3QL (scenario's γ, paper)",
     "d3ql-average": "D3QL, average-reward mode",
-    "qlearning": "Q-learning (γ = 0.9, paper)",
+    "qlearning": "Q-learning (scenario's γ, paper)",
     "qlearning-average": "Q-learning, average mode (γ = 0.99)",
 }
 
@@ -88,7 +90,9 @@ def run(out_dir: Path, scenario: Scenario, *, seeds: Sequence[int] = (0, 1, 2), 
         z_values: Sequence[float] = Z_VALUES, curve_every: int = 1_000,
         log: Callable[[str], None] = print) -> dict[str, Any]:
     out_dir.mkdir(parents=True, exist_ok=True)
-    results: dict[str, Any] = {"scenario": scenario.name, "steps": steps, "seeds": list(seeds), "by_z": {}}
+    curve_z = min(z_values, key=lambda z: abs(z - CURVE_Z))
+    results: dict[str, Any] = {"scenario": scenario.name, "steps": steps, "seeds": list(seeds), "by_z": {},
+                               "curve_z": f"{curve_z:g}", "curve_every": curve_every}
     curves: dict[str, list[list[tuple[int, float]]]] = {name: [] for name in LEARNERS}
     flight_policy: IntArray | None = None
     for z in z_values:
@@ -105,7 +109,7 @@ def run(out_dir: Path, scenario: Scenario, *, seeds: Sequence[int] = (0, 1, 2), 
             for seed in seeds:
                 r = train_learner(name, world, steps, seed, curve_every)
                 figures.append(exact_figures(world, r.actions))
-                if z == CURVE_Z:
+                if z == curve_z:
                     curves[name].append(r.curve)
                     if name == "d3ql-average" and flight_policy is None:
                         flight_policy = r.actions
@@ -115,93 +119,12 @@ def run(out_dir: Path, scenario: Scenario, *, seeds: Sequence[int] = (0, 1, 2), 
         results["by_z"][f"{z:g}"] = row
     results["curves"] = {name: c for name, c in curves.items() if c}
     if flight_policy is not None:
-        results["flight"] = battery_flight(scenario.with_charging_time(CURVE_Z), flight_policy)
+        results["flight"] = battery_flight(scenario.with_charging_time(curve_z), flight_policy)
     results["claims"] = claims(results, scenario)
     plot_all(out_dir, results, scenario)
     (out_dir / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     (out_dir / "report.md").write_text(report(results, scenario))
     return results
-
-
-# --------------------------------------------------------------------------------------------
-# The paper's claims, held against the measurements
-
-
-def gain_at(curves: list[list[tuple[int, float]]], steps: int) -> float:
-    """IQM over seeds of the exact gain at the last checkpoint at or before `steps`."""
-    picks = []
-    for curve in curves:
-        before = [g for s, g in curve if s <= steps]
-        picks.append(before[-1] if before else curve[0][1])
-    return iqm(picks)
-
-
-def claims(results: dict[str, Any], scenario: Scenario) -> list[dict[str, str]]:
-    out: list[dict[str, str]] = []
-    by_z = results["by_z"]
-    curves = results.get("curves", {})
-    if "d3ql" in curves and "qlearning" in curves:
-        d, q = gain_at(curves["d3ql"], 10_000), gain_at(curves["qlearning"], 10_000)
-        ahead = d / q - 1
-        out.append({
-            "claim": "D3QL about 15% ahead of Q-learning after 10^4 steps (z = 10)",
-            "measured": f"D3QL gain {d:.3f}, Q-learning {q:.3f}: D3QL {ahead:+.1%}",
-            "verdict": "holds" if ahead >= 0.10 else "does not hold",
-            "reason": "" if ahead >= 0.10 else (
-                "D3QL is ahead, by less. An untrained Q-table's greedy policy is 'always slowest' "
-                "(unvisited entries tie and break to level 0), which already earns 98.5% of the "
-                "optimal gain here: Q-learning starts there and falls as its γ = 0.9 table fills in "
-                "(Fig. 2), while any γ = 0.9 policy is capped by the γ = 0.9 optimum (97.9% at "
-                "z = 10). Measured by exact gain, not the paper's running average reward"),
-        })
-    ahead_worst, ahead_best, at = -1.0, -1.0, ""
-    for z, row in by_z.items():
-        fixed = [row[k]["gain"] for k in row if k.startswith("fixed")]
-        learned = max(row["d3ql"]["gain"], row["d3ql-average"]["gain"])
-        if learned / min(fixed) - 1 > ahead_worst:
-            ahead_worst, at = learned / min(fixed) - 1, z
-        ahead_best = max(ahead_best, learned / max(fixed) - 1)
-    holds = 0.30 <= ahead_worst <= 0.50
-    out.append({
-        "claim": "D3QL up to 40% ahead of fixed-speed policies",
-        "measured": f"up to {ahead_worst:+.1%} against the worst fixed speed (z = {at}), "
-                    f"at most {ahead_best:+.1%} against the best fixed speed",
-        "verdict": "holds" if holds else "does not hold",
-        "reason": "against the best fixed speed (always slowest here) the margin is small: with "
-                  "K = 16 nodes per cell slow flight collects most of what there is" if holds else
-                  "the largest margin is against the fastest speed; always-slowest is close to optimal",
-    })
-    flight = results.get("flight")
-    if flight:
-        per_cell: dict[int, list[int]] = {}
-        for s in flight[:-1]:
-            per_cell.setdefault(s["cell"], []).append(s["level"])
-        mean_level = {c: float(np.mean(v)) for c, v in sorted(per_cell.items())}
-        p = scenario.iot.p
-        dense = int(np.argmax(p))
-        sparse = int(np.argmin(p))
-        holds = dense in mean_level and sparse in mean_level and mean_level[dense] < mean_level[sparse]
-        out.append({
-            "claim": "fast through sparse cells, slow through the dense one (Fig. 3)",
-            "measured": "mean speed level per cell over one battery: " + ", ".join(
-                f"cell {c} (p = {p[c]:g}): {m:.2f}" for c, m in mean_level.items()),
-            "verdict": "holds" if holds else "does not hold",
-            "reason": "" if holds else "the learned policy does not slow down in the dense cell",
-        })
-    z_short = min(by_z, key=float)
-    row = by_z[z_short]
-    top = scenario.A - 1
-    g_fast, g_slow = row[f"fixed{top}"]["gain"], row["fixed0"]["gain"]
-    holds = g_fast > g_slow
-    out.append({
-        "claim": "the fastest fixed speed ahead of the slowest when charging is short",
-        "measured": f"z = {z_short}: fastest {g_fast:.3f}, slowest {g_slow:.3f}",
-        "verdict": "holds" if holds else "does not hold",
-        "reason": "" if holds else (
-            "with K = 16 nodes per cell (SPEC.md's reading of the paper) the packets lost by flying "
-            "fast outweigh the charging time saved even at the shortest z measured"),
-    })
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -224,14 +147,14 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
             gains = np.array([[g for _, g in c[:length]] for c in runs])
             ax.plot(steps, np.median(gains, axis=0), color=colors[name], label=LABELS[name])
             ax.fill_between(steps, gains.min(axis=0), gains.max(axis=0), color=colors[name], alpha=0.2)
-        opt = results["by_z"].get(f"{CURVE_Z:g}")
+        opt = results["by_z"].get(results["curve_z"])
         if opt:
             ax.axhline(opt["optimum_average"]["gain"], color="k", ls="--", lw=1, label="optimal gain (exact)")
             ax.axhline(opt["fixed0"]["gain"], color="grey", ls=":", lw=1, label="always slowest")
         ax.set_xlabel("training steps (environment slots)")
         ax.set_ylabel("average reward per slot (exact gain)")
         seeds = len(next(iter(curves.values())))
-        ax.set_title(f"Fig. 2: learning on '{scenario.name}', z = {CURVE_Z:g} ({seeds} seeds)")
+        ax.set_title(f"Fig. 2: learning on '{scenario.name}', z = {results['curve_z']} ({seeds} seeds)")
         ax.legend(fontsize=8, loc="lower right")
         fig.tight_layout()
         fig.savefig(out_dir / "fig2_learning_curves.png", dpi=120)
@@ -256,7 +179,8 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
         handles = [matplotlib.patches.Patch(color=cell_colors(c), label=f"cell {c} (p = {p:g})")
                    for c, p in enumerate(scenario.iot.p)]
         ax.legend(handles=handles, fontsize=8, loc="upper right")
-        ax.set_title(f"Fig. 3: one battery under the learned policy (D3QL average mode, z = {CURVE_Z:g})")
+        ax.set_title("Fig. 3: one battery under the learned policy "
+                     f"(D3QL average mode, z = {results['curve_z']})")
         fig.tight_layout()
         fig.savefig(out_dir / "fig3_battery_flight.png", dpi=120)
         plt.close(fig)
@@ -270,7 +194,7 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
         ax.plot(x, [by_z[z]["optimum_average"][key] for z in zs], "k-", lw=2, label="exact optimum (average)")
         ax.plot(x, [by_z[z]["optimum_discounted"][key] for z in zs], "k--", lw=1,
-                label="exact optimum (γ = 0.9)")
+                label=f"exact optimum (γ = {scenario.gamma:g})")
         for name in LEARNERS:
             ax.plot(x, [by_z[z][name][key] for z in zs], "o-", color=colors[name],
                     label=LABELS[name] + " (IQM)")
@@ -286,6 +210,18 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
         plt.close(fig)
 
 
+def command(results: dict[str, Any], scenario: Scenario) -> str:
+    """The command line that reproduces this run."""
+    zs = " ".join(sorted(results["by_z"], key=float))
+    seeds = results["seeds"]
+    shipped = resolve(scenario.name)
+    where = scenario.name if shipped.exists() and shipped == Path(scenario.source) else scenario.source
+    line = (f"policies experiments --out DIR --scenario {where} --seeds {len(seeds)} "
+            f"--steps {results['steps']} --z {zs} --curve-every {results['curve_every']}")
+    # The command line runs seeds 0..K-1; other seeds come only from a Python call of `run`.
+    return line if seeds == list(range(len(seeds))) else f"{line} (seeds {seeds}, from run())"
+
+
 def report(results: dict[str, Any], scenario: Scenario) -> str:
     by_z = results["by_z"]
     zs = sorted(by_z, key=float)
@@ -294,16 +230,22 @@ def report(results: dict[str, Any], scenario: Scenario) -> str:
         "",
         f"Learners trained for {results['steps']:,} environment steps from seeds {results['seeds']}; every "
         "figure of a learned policy is the exact long-run figure of its greedy policy (IQM over seeds).",
-        "Made by `policies experiments`.",
+        f"γ = {scenario.gamma:g} (the scenario's); the average mode trains with γ = {AVERAGE_GAMMA:g}. "
+        f"Made by `{command(results, scenario)}`.",
         "",
         "## The paper's claims",
         "",
-        "| claim | measured | verdict | reason |",
-        "| --- | --- | --- | --- |",
+        "Each verdict follows from the threshold beside it; every number is this run's "
+        "(`policies.study.claims`).",
+        "",
+        "| claim | measured | threshold | verdict | reason |",
+        "| --- | --- | --- | --- | --- |",
     ]
     for c in results["claims"]:
-        lines.append(f"| {c['claim']} | {c['measured']} | **{c['verdict']}** | {c['reason']} |")
-    lines += ["", "## Fig. 2: learning curves", "", "![Fig. 2](fig2_learning_curves.png)", ""]
+        columns = [c["claim"], c["measured"], c["threshold"], f"**{c['verdict']}**", c["reason"]]
+        lines.append("| " + " | ".join(columns) + " |")
+    lines += ["", f"## Fig. 2: learning curves (z = {results['curve_z']})", "",
+              "![Fig. 2](fig2_learning_curves.png)", ""]
     curves = results.get("curves", {})
     if curves:
         lines += ["| steps | " + " | ".join(LABELS[n] for n in curves) + " |",
@@ -312,7 +254,8 @@ def report(results: dict[str, Any], scenario: Scenario) -> str:
             if s <= results["steps"]:
                 cells = " | ".join(f"{gain_at(c, s):.3f}" for c in curves.values())
                 lines.append(f"| {s:,} | {cells} |")
-    lines += ["", "## Fig. 3: one battery's flight", "", "![Fig. 3](fig3_battery_flight.png)", ""]
+    lines += ["", f"## Fig. 3: one battery's flight (z = {results['curve_z']})", "",
+              "![Fig. 3](fig3_battery_flight.png)", ""]
     lines += ["## Fig. 4: against the mean charging time", "",
               "![Fig. 4a](fig4a_gain.png) ![Fig. 4b](fig4b_throughput.png) ![Fig. 4c](fig4c_energy.png)", ""]
     names = ["optimum_average", "optimum_discounted", *LEARNERS] + [f"fixed{k}" for k in range(scenario.A)]
