@@ -28,6 +28,8 @@ def main() -> None:
     parser.add_argument("--cycles", type=int, default=12)
     parser.add_argument("--scenario", action="append",
                         help="scenario (repeatable; default: paper, rect5, six6)")
+    parser.add_argument("--replan-every", type=int, action="append", default=[], metavar="SLOTS",
+                        help="also measure certainty equivalence re-planning every SLOTS route slots")
     args = parser.parse_args()
     print("| scenario | rule | median cycles to 1% | never | mean ratio, cycles 1.. | worst final ratio "
           "| worst final p error | realized per slot |")
@@ -35,15 +37,18 @@ def main() -> None:
     for name in args.scenario or SCENARIOS:
         true = load(name)
         prior = rotated_rates(true)
-        for rule in RULES:
-            runs = [run_rule(true, prior, rule, seed, args.cycles) for seed in range(args.seeds)]
+        variants = [(rule, None) for rule in RULES] + [("certainty", n) for n in args.replan_every]
+        for rule, every in variants:
+            runs = [run_rule(true, prior, rule, seed, args.cycles, replan_every=every)
+                    for seed in range(args.seeds)]
+            label = rule if every is None else f"{rule}, also every {every} slots"
             med = median_cycles(runs)
             never = sum(r.cycles_to_1pct is None for r in runs)
             mean_ratio = statistics.fmean(x for r in runs for x in r.ratio_per_cycle[1:])
             worst = min(r.final_ratio for r in runs)
             err = max(r.max_p_error for r in runs)
             realized = statistics.fmean(r.realized_per_slot for r in runs)
-            print(f"| {true.name} | {rule} | {'-' if med is None else med} | {never}/{len(runs)} "
+            print(f"| {true.name} | {label} | {'-' if med is None else med} | {never}/{len(runs)} "
                   f"| {mean_ratio:.4f} | {worst:.4f} | {err:.3f} | {realized:.3f} |", flush=True)
 
 

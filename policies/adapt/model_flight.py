@@ -11,6 +11,7 @@ from a flight's.
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,8 +39,13 @@ class ModelFlight:
         self.g = 0
         self.slot = 0
 
-    def fly_cycle(self, actions: IntArray) -> Cycle:
-        """From (g, E) on the route to the slot the route resumes after the next charge."""
+    def fly_cycle(self, actions: IntArray, retable: Callable[[list[dict[str, Any]]], IntArray | None]
+                  | None = None) -> Cycle:
+        """From (g, E) on the route to the slot the route resumes after the next charge.
+
+        `retable`, when given, is asked after each route slot (with the cycle's records so far)
+        for a table to fly from the next slot on (None: keep the current one).
+        """
         s = self.world
         table = actions.tolist()
         cycle = Cycle()
@@ -61,6 +67,10 @@ class ModelFlight:
             e = max(e - s.uav.energy_cost[a], 0)
             self.g = (self.g + s.advance[a]) % s.G
             self.slot += 1
+            if retable is not None and e > 0:
+                new = retable(cycle.records)
+                if new is not None:
+                    table = new.tolist()
         cycle.records.append({"slot": self.slot, "kind": "depleted", "global_location": self.g, "energy": 0})
         self.slot += 1
         rng = random.Random(f"{self.seed}:{self.cycles}:swap")

@@ -12,10 +12,12 @@ from __future__ import annotations
 import random
 import statistics
 from dataclasses import dataclass
+from typing import Any
 
 from policies.adapt import Rule, exact_gain, replan, solve_optimum
 from policies.adapt.model_flight import ModelFlight
 from policies.estimate import FlightEstimator, Prior
+from policies.world.model import IntArray
 from policies.world.scenario import Scenario
 
 
@@ -40,16 +42,26 @@ def cycles_to_within(ratios: tuple[float, ...], tolerance: float = 0.01) -> int 
 
 
 def run_rule(true: Scenario, prior: Scenario, rule: Rule, seed: int, cycles: int,
-             prior_weight: float | None = None) -> RuleRun:
+             prior_weight: float | None = None, replan_every: int | None = None) -> RuleRun:
+    """`replan_every`: also re-plan every this many route slots within a cycle (None: at charges only)."""
     optimum = exact_gain(true, solve_optimum(true))
     estimator = FlightEstimator(prior, Prior.from_scenario(prior, prior_weight))
     rng = random.Random(10_000 + seed)
     flight = ModelFlight(true, seed)
     plan = replan(prior, estimator, rule, rng=rng)
     ratios, reward, slots = [], 0.0, 0
+
+    def retable(records: list[dict[str, Any]]) -> IntArray | None:
+        flown = sum(r["kind"] == "route" for r in records)
+        if replan_every is None or flown % replan_every:
+            return None
+        partial = estimator.snapshot()
+        partial.observe_all(records)
+        return replan(prior, partial, rule, rng=rng).actions
+
     for _ in range(cycles):
         ratios.append(exact_gain(true, plan.actions) / optimum)
-        cycle = flight.fly_cycle(plan.actions)
+        cycle = flight.fly_cycle(plan.actions, retable if replan_every else None)
         estimator.observe_all(cycle.records)
         reward += cycle.reward
         slots += cycle.slots
