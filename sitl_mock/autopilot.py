@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ from sitl_mock.commands import ACCEPTED, execute
 from sitl_mock.control import open_control_channel
 from sitl_mock.draws import CommonDraws
 from sitl_mock.faults import Fault, FaultEffects, FaultSchedule
-from sitl_mock.flight import FlightController
+from sitl_mock.flight import FlightController, Px4Behaviour
 from sitl_mock.geodesy import Origin
 from sitl_mock.iot import IoTNodes
 from sitl_mock.iot_publisher import BrokerAddress, IoTPublisher
@@ -43,6 +43,10 @@ MAX_TICK_HZ = 100.0
 # Longest world step taken at once, in ticks (a stalled process must not teleport the vehicle).
 MAX_STEP_TICKS = 10
 REJECT_REPORT_EVERY_S = 2.0  # wall seconds between reports of rejected setpoints
+# PX4's mavlink_log text holds 127 characters; the STATUSTEXT stream sends it in chunks of 50
+# with one id (mavlink/streams/STATUSTEXT.hpp).
+STATUSTEXT_MAX = 127
+STATUSTEXT_CHUNK = 50
 SETTLE_S = 2.0  # wall seconds, at exit, for the broker to acknowledge what is in flight
 DEFAULT_OVER_ROUTE_M = 3.0
 
@@ -67,6 +71,12 @@ class MockConfig:
     start: str = "station"
     """Where the vehicle boots (on the ground): "station" or "route" (the first route corner)."""
     battery_capacity_mah: float = 5000.0
+    """The battery's true capacity (it sets the reported current and mAh consumed)."""
+    bat1_capacity_mah: float | None = None
+    """BAT1_CAPACITY as the autopilot is configured: None = the true capacity; -1 = PX4's default."""
+    local_origin: str = "boot"
+    """"boot": LOCAL_POSITION_NED's origin where the vehicle boots (EKF2); "scenario": the scenario's."""
+    behaviour: Px4Behaviour = field(default_factory=Px4Behaviour)
 
 
 class Autopilot:
@@ -87,14 +97,20 @@ class Autopilot:
         else:
             raise ValueError(f"start {config.start!r}: expected 'station' or 'route'")
         max_speed = max(12.0, 1.2 * max(sc.uav.speeds_mps))
-        self.params: Parameters = px4_parameters(sc.flight.altitude_m, config.battery_capacity_mah, max_speed)
+        bat1 = config.bat1_capacity_mah
+        self.params: Parameters = px4_parameters(config.battery_capacity_mah if bat1 is None else bat1,
+                                                 max_speed)
         self.battery = Battery(sc, config.battery_capacity_mah)
         motion = Motion(start_n, start_e, 0.0)
         self.faults = FaultEffects()
         self.controller = FlightController(motion, self.battery, self.params, (start_n, start_e, 0.0),
-                                           self._event)
+                                           self._event, config.behaviour)
+        if config.local_origin not in ("boot", "scenario"):
+            raise ValueError(f"local origin {config.local_origin!r}: expected 'boot' or 'scenario'")
+        local_origin = (start_n, start_e) if config.local_origin == "boot" else (0.0, 0.0)
         self.vehicle = Vehicle(sc, self.clock, self.controller, self.battery, self.params, Origin(),
-                               self.faults)
+                               self.faults, local_origin)
+        self._statustext_id = 0
         self.streams = Streams(config.speedup)
         self.schedule = FaultSchedule(list(config.faults))
         self.publisher = IoTPublisher(BrokerAddress.parse(config.mqtt) if config.mqtt else None)
@@ -125,6 +141,7 @@ class Autopilot:
         self.truth.write({"kind": "start", "schema": SCHEMA, "t": 0.0, "scenario": self.scenario.name,
                           "fingerprint": self.scenario.fingerprint(), "speedup": self.config.speedup,
                           "seed": self.config.seed, "home_ned": list(self.controller.home),
+                          "local_origin_ned": list(self.vehicle.local_origin),
                           "station_ned": list(self.scenario.flight.station_ned),
                           "over_route_m": self.config.over_route_m, "connect": list(self.config.connect),
                           "mqtt": self.config.mqtt, "control_port": self.control_port})
@@ -259,9 +276,16 @@ class Autopilot:
         now = self.clock.now()
         self.truth.write({"kind": "event", "t": round(now, 3), "event": kind, "text": text, **fields})
         log.info("[t=%.1f] %s", now, text)
-        severity = SEVERITY.get(kind, mavlink.MAV_SEVERITY_INFO)
+        self.statustext(SEVERITY.get(kind, mavlink.MAV_SEVERITY_INFO), text)
+
+    def statustext(self, severity: int, text: str) -> None:
+        """Send `text` as PX4 does: at most 127 characters, in chunks of 50 sharing one id."""
+        data = text.encode()[:STATUSTEXT_MAX]
+        self._statustext_id = (self._statustext_id + 1) % 65536
+        chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)] or [b""]
         for link in self.links:
-            link.send(link.mav.statustext_encode(severity, text[:50].encode()))
+            for seq, chunk in enumerate(chunks):
+                link.send(link.mav.statustext_encode(severity, chunk, self._statustext_id, seq))
 
     def broadcast(self, msg_id: int) -> None:
         for link in self.links:
@@ -315,6 +339,8 @@ class Autopilot:
         now = self.clock.now()
         try:
             setpoint = parse_local_ned(msg, self.controller.motion.yaw)
+            if setpoint.position is not None:  # the reported frame's metres, in the scenario's
+                setpoint = replace(setpoint, position=self.vehicle.from_local(*setpoint.position))
         except SetpointError as exc:
             self.setpoints_rejected += 1
             wall = self.clock.wall()
@@ -361,10 +387,12 @@ class Autopilot:
             return
         try:
             value = self.params.set(name, Parameters.from_wire(spec, msg.param_value, msg.param_type))
-            self._event("param_set", f"Param {name} = {value:g}", {"param": name, "value": value})
+            note = "" if spec.minimum <= value <= spec.maximum else \
+                f" (outside [{spec.minimum:g}, {spec.maximum:g}]: flown as {self.params[name]:g})"
+            self._event("param_set", f"Param {name} = {value:g}{note}", {"param": name, "value": value})
         except ParamError as exc:
             self._event("command_refused", f"PARAM_SET refused: {exc}", {"param": name})
-        self._send_param(link, name)
+        self._send_param(link, name)  # the stored value: the new one, or the old one if refused
 
     def _send_param(self, link: Link, name: str) -> None:
         value, kind = self.params.wire_value(name)
@@ -374,6 +402,41 @@ class Autopilot:
     def on_timesync(self, link: Link, msg: Any) -> None:
         if msg.tc1 == 0:
             link.send(link.mav.timesync_encode(int(self.clock.now() * 1e9), msg.ts1))
+
+    def on_ping(self, link: Link, msg: Any) -> None:
+        # mavlink_receiver.cpp handle_message_ping: a request (target 0/0) goes back to its sender.
+        if msg.target_system == 0 and msg.target_component == 0:
+            link.send(link.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                           msg.get_srcComponent()))
+
+    # The mission protocol (mavlink_mission.cpp) over an empty store: a download gets a count of 0,
+    # a clear or an empty upload is acknowledged, items cannot be stored.
+    def on_mission_request_list(self, link: Link, msg: Any) -> None:
+        if self._for_us(msg):
+            link.send(link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                                    msg.mission_type))
+
+    def on_mission_clear_all(self, link: Link, msg: Any) -> None:
+        if self._for_us(msg):
+            self._mission_ack(link, msg, mavlink.MAV_MISSION_ACCEPTED)
+
+    def on_mission_count(self, link: Link, msg: Any) -> None:
+        if not self._for_us(msg):
+            return
+        if msg.count == 0:
+            self._mission_ack(link, msg, mavlink.MAV_MISSION_ACCEPTED)
+        else:
+            self._event("command_refused", f"Mission upload of {msg.count} items refused: no mission store",
+                        {"command": "MISSION_COUNT", "result": mavlink.MAV_MISSION_NO_SPACE})
+            self._mission_ack(link, msg, mavlink.MAV_MISSION_NO_SPACE)
+
+    def on_mission_request(self, link: Link, msg: Any) -> None:
+        if self._for_us(msg):  # there is no item to send
+            self._mission_ack(link, msg, mavlink.MAV_MISSION_INVALID_SEQUENCE)
+
+    def _mission_ack(self, link: Link, msg: Any, result: int) -> None:
+        link.send(link.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result,
+                                              getattr(msg, "mission_type", 0)))
 
     # ------------------------------------------------------------------ reports
     def status(self) -> dict[str, Any]:
@@ -405,4 +468,10 @@ _MESSAGE_HANDLERS = {
     "PARAM_REQUEST_LIST": Autopilot.on_param_request_list,
     "PARAM_SET": Autopilot.on_param_set,
     "TIMESYNC": Autopilot.on_timesync,
+    "PING": Autopilot.on_ping,
+    "MISSION_REQUEST_LIST": Autopilot.on_mission_request_list,
+    "MISSION_CLEAR_ALL": Autopilot.on_mission_clear_all,
+    "MISSION_COUNT": Autopilot.on_mission_count,
+    "MISSION_REQUEST_INT": Autopilot.on_mission_request,
+    "MISSION_REQUEST": Autopilot.on_mission_request,
 }

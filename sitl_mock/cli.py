@@ -14,6 +14,7 @@ from pathlib import Path
 from policies.world.scenario import ScenarioError, load
 from sitl_mock.autopilot import DEFAULT_OVER_ROUTE_M, Autopilot, MockConfig
 from sitl_mock.faults import FaultError, parse_schedule_entry
+from sitl_mock.flight import Px4Behaviour
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,6 +38,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", choices=["station", "route"], default="station",
                    help="where the vehicle boots on the ground (home): the station or the first route corner")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S world seconds")
+    p.add_argument("--local-origin", choices=["boot", "scenario"], default="scenario",
+                   help="LOCAL_POSITION_NED's origin: where the vehicle boots, as EKF2 sets it (default), "
+                        "or the scenario's frame")
+    p.add_argument("--mode-after-disarm", choices=["px4", "stay"], default="stay",
+                   help="px4: after disarming, back to the last user-chosen mode that allows arming "
+                        "(UserModeIntention); stay: keep LAND/RTL")
+    p.add_argument("--rc", choices=["present", "absent"], default="present",
+                   help="an RC transmitter is connected (absent: offboard loss falls back to NAV_RCL_ACT)")
+    p.add_argument("--bat1-capacity", type=float, metavar="MAH",
+                   help="BAT1_CAPACITY as configured (default: the true 5000 mAh; -1: unknown, as PX4 ships)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return p
 
@@ -53,7 +64,11 @@ def main(argv: list[str] | None = None) -> int:
         config = MockConfig(scenario=scenario, connect=tuple(args.connect or ["udpout://127.0.0.1:14540"]),
                             mqtt=args.mqtt, speedup=args.speedup, seed=args.seed, log_path=args.log,
                             faults=faults, control_port=args.control_port, over_route_m=args.over_route_m,
-                            duration_s=args.duration, start=args.start)
+                            duration_s=args.duration, start=args.start,
+                            bat1_capacity_mah=_bat1_capacity(args.bat1_capacity),
+                            local_origin=args.local_origin,
+                            behaviour=Px4Behaviour(mode_after_disarm=args.mode_after_disarm == "px4",
+                                                   rc=args.rc == "present"))
         autopilot = Autopilot(config)
     except (ScenarioError, FaultError, ValueError) as exc:
         print(f"sitl-mock: error: {exc}", file=sys.stderr)
@@ -65,6 +80,12 @@ def main(argv: list[str] | None = None) -> int:
         "by iot_stop, %d battery swaps", summary["packets_published"], summary["packets_unpublished"],
         summary["packets_suppressed"], summary["battery_swaps"])
     return 0
+
+
+def _bat1_capacity(value: float | None) -> float | None:
+    if value is not None and not (value == -1 or 0 < value <= 100_000):
+        raise ValueError(f"--bat1-capacity {value}: expected -1 (unknown) or a capacity in (0, 100000] mAh")
+    return value
 
 
 async def _run(autopilot: Autopilot) -> dict[str, object]:

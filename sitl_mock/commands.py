@@ -1,7 +1,10 @@
 """COMMAND_LONG / COMMAND_INT: what PX4 does with each command the mock knows, and the ACK result.
 
-Every command gets an answer: ACCEPTED, a refusal that says why (also sent as STATUSTEXT), or
-UNSUPPORTED for commands the mock does not have. A NaN where a value is required is DENIED.
+Every command gets an answer with PX4's result codes (commander/Commander.cpp handle_command): a
+refused arm, disarm or mode change is TEMPORARILY_REJECTED; an ARM_DISARM param1 other than 0/1
+is UNSUPPORTED; a DO_SET_MODE that names no mode PX4 knows is ACCEPTED and changes nothing;
+commands the mock does not have are UNSUPPORTED. A NaN where a value is required is DENIED (PX4's
+behaviour there is undefined). Refusals also go out as STATUSTEXT.
 """
 
 from __future__ import annotations
@@ -12,9 +15,14 @@ from dataclasses import dataclass
 
 from sitl_mock.flight import FORCE_MAGIC, CommandRefusedError
 from sitl_mock.link import mavlink
-from sitl_mock.px4_modes import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, FlightMode
+from sitl_mock.px4_modes import AUTO, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, FlightMode
 from sitl_mock.telemetry import Streams
 from sitl_mock.vehicle import Vehicle
+
+# Main modes PX4's DO_SET_MODE knows (MANUAL .. STABILIZED), and the AUTO sub-modes it switches to
+# (0 means MISSION; READY 1 and the old 7 are "Unsupported auto mode"; 11-18 are external modes).
+PX4_MAIN_MODES = range(1, 8)
+PX4_AUTO_SUB_MODES = {0, 2, 3, 4, 5, 6, 8, 9, 10, *range(11, 19)}
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
@@ -49,11 +57,13 @@ def execute(command: int, p: list[float], v: Vehicle, streams: Streams) -> Outco
 
 
 def _arm_disarm(p: list[float], v: Vehicle, _: Streams) -> Outcome:
-    if p[0] not in (0.0, 1.0):
+    if not math.isfinite(p[0]):
         return _denied(f"COMPONENT_ARM_DISARM: param1 must be 0 or 1, got {p[0]!r}")
-    force = p[1] == FORCE_MAGIC
+    if round(p[0]) not in (0, 1):
+        return Outcome(UNSUPPORTED, f"Unsupported ARM_DISARM param: {p[0]:.3f}")
+    force = math.isfinite(p[1]) and round(p[1]) == FORCE_MAGIC
     now = v.clock.now()
-    if p[0] == 1.0:
+    if round(p[0]) == 1:
         v.controller.arm(now, force)
     else:
         v.controller.disarm(now, force)
@@ -63,10 +73,11 @@ def _arm_disarm(p: list[float], v: Vehicle, _: Streams) -> Outcome:
 def _takeoff(p: list[float], v: Vehicle, _: Streams) -> Outcome:
     height = None
     if math.isfinite(p[6]):
-        # param7 is the altitude AMSL; home is on the ground at the origin's altitude.
+        # param7 is the altitude AMSL; home is on the ground at the origin's altitude. Too low a
+        # takeoff is raised to MIS_TAKEOFF_ALT (navigator/takeoff.cpp); too high is refused here.
         height = p[6] - (v.origin.alt_m - v.controller.home[2])
-        if not 0.5 <= height <= MAX_TAKEOFF_HEIGHT_M:
-            return _denied(f"NAV_TAKEOFF: altitude {p[6]:g} m AMSL is {height:.1f} m above home (0.5 to 500)")
+        if height > MAX_TAKEOFF_HEIGHT_M:
+            return _denied(f"NAV_TAKEOFF: altitude {p[6]:g} m AMSL is {height:.1f} m above home (max 500)")
     v.controller.takeoff(v.clock.now(), height)
     return Outcome(ACCEPTED)
 
@@ -84,12 +95,15 @@ def _return_to_launch(p: list[float], v: Vehicle, _: Streams) -> Outcome:
 def _set_mode(p: list[float], v: Vehicle, _: Streams) -> Outcome:
     if not all(math.isfinite(x) for x in p[:3]):
         return _denied(f"DO_SET_MODE: params 1-3 must be numbers, got {p[:3]!r}")
-    if not int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        return _denied(f"DO_SET_MODE: base mode {int(p[0])} lacks CUSTOM_MODE_ENABLED "
-                       "(PX4 needs custom modes)")
-    mode = FlightMode.from_main_sub(int(p[1]), int(p[2]))
+    main, sub = int(p[1]), int(p[2])
+    if not int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or main not in PX4_MAIN_MODES:
+        # PX4 finds no mode to change to and answers ACCEPTED without a change.
+        return Outcome(ACCEPTED)
+    if main == AUTO and sub not in PX4_AUTO_SUB_MODES:
+        return Outcome(TEMPORARILY_REJECTED, "Unsupported auto mode")
+    mode = FlightMode.from_main_sub(main, sub)
     if mode is None:
-        return _denied(f"DO_SET_MODE: PX4 mode main {int(p[1])} sub {int(p[2])} not available in the mock")
+        return Outcome(TEMPORARILY_REJECTED, f"DO_SET_MODE: PX4 mode main {main} sub {sub} is not simulated")
     v.controller.set_mode(mode, v.clock.now())
     return Outcome(ACCEPTED)
 
@@ -123,6 +137,7 @@ def _home_position(p: list[float], v: Vehicle, _: Streams) -> Outcome:
 
 _REQUESTABLE = {
     mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+    mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION,
     mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_SYS_STATUS,
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,

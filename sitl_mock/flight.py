@@ -2,7 +2,8 @@
 
 The controller turns the current mode into a velocity target for `kinematics.step`, keeps the
 offboard setpoint timer and failsafe, detects landing and disarms the way PX4's commander does.
-Times are world seconds.
+Times are world seconds. The PX4 source each rule follows is named where it is applied
+(paths in PX4-Autopilot); docs/sitl_mock.md lists them.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sitl_mock.battery import Battery
-from sitl_mock.kinematics import Limits, Motion, step
+from sitl_mock.kinematics import VERTICAL_ACCEL_MPS2, Limits, Motion, step
 from sitl_mock.params import Parameters
 from sitl_mock.px4_modes import FlightMode
 from sitl_mock.setpoints import Setpoint
@@ -26,10 +27,23 @@ SLOW_DESCENT_HEIGHT_M = 5.0
 POSITION_GAIN = 1.0  # 1/s: speed asked per metre of position error
 FORCE_MAGIC = 21196  # param2 of COMPONENT_ARM_DISARM that skips the checks
 
-# What COM_OBL_RC_ACT asks for when offboard setpoints stop (PX4's numbering); the mock has no
-# RC sticks, so Position, Altitude and Manual all hold position in POSCTL, as with centred sticks.
-OFFBOARD_LOSS_MODE = {0: FlightMode.POSCTL, 1: FlightMode.POSCTL, 2: FlightMode.POSCTL, 3: FlightMode.RTL,
-                      4: FlightMode.LAND, 5: FlightMode.HOLD, 6: FlightMode.LAND, 7: FlightMode.LAND}
+# Failsafe actions, named as in commander/failsafe/framework.h.
+POSITION, HOLD_ACTION, RETURN, LAND_ACTION, TERMINATE, DISARM = ("position", "hold", "return", "land",
+                                                                "terminate", "disarm")
+# COM_OBL_RC_ACT (failsafe.cpp fromOffboardLossActParam): 0 Position, 1 Altitude, 2 Stabilized
+# are the manual-control fallbacks; the mock flies all three as POSCTL with centred sticks.
+OFFBOARD_LOSS_ACTION = {0: POSITION, 1: POSITION, 2: POSITION, 3: RETURN, 4: LAND_ACTION, 5: HOLD_ACTION,
+                        6: TERMINATE, 7: DISARM}
+# NAV_RCL_ACT (failsafe.cpp fromNavDllOrRclActParam), the action that replaces a manual fallback when
+# there is no RC (checkModeFallback): 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (lockdown).
+# 0 (disabled) and 7 (hold, no failsafe) select no action there; the mock holds for them.
+RC_LOSS_ACTION = {0: HOLD_ACTION, 1: HOLD_ACTION, 2: RETURN, 3: LAND_ACTION, 5: TERMINATE, 6: DISARM,
+                  7: HOLD_ACTION}
+ACTION_MODE = {POSITION: FlightMode.POSCTL, HOLD_ACTION: FlightMode.HOLD, RETURN: FlightMode.RTL,
+               LAND_ACTION: FlightMode.LAND, TERMINATE: FlightMode.TERMINATION}
+# COM_LOW_BAT_ACT (failsafe.cpp fromBatteryWarningActParam): what the CRITICAL and EMERGENCY warnings
+# do. 0 warns only (PX4's default), 2 lands, 3 returns at critical and lands at emergency.
+LOW_BATTERY_ACTION = {2: (LAND_ACTION, LAND_ACTION), 3: (RETURN, LAND_ACTION)}
 
 
 class LandedState(enum.IntEnum):
@@ -61,15 +75,33 @@ class Target:
     yaw: float | None
 
 
+@dataclass(frozen=True)
+class Px4Behaviour:
+    """Switches for PX4 behaviours that a companion may not survive yet (see docs/sitl_mock.md)."""
+
+    mode_after_disarm: bool = True
+    """PX4's UserModeIntention::onDisarm: disarming returns to the last user-chosen mode that allows
+    arming (never RTL, LAND or TAKEOFF). False: the mode stays what it was (LAND, RTL)."""
+    rc: bool = True
+    """An RC transmitter (a safety pilot) is connected; without one, COM_OBL_RC_ACT's manual
+    fallbacks become NAV_RCL_ACT's action."""
+
+
 class FlightController:
     def __init__(self, motion: Motion, battery: Battery, params: Parameters,
-                 home: tuple[float, float, float], on_event: EventSink) -> None:
+                 home: tuple[float, float, float], on_event: EventSink,
+                 behaviour: Px4Behaviour = Px4Behaviour()) -> None:
         self.motion = motion
         self.battery = battery
         self.params = params
         self.home = home
         self.on_event = on_event
+        self.behaviour = behaviour
         self.mode = FlightMode.HOLD
+        # UserModeIntention's _nav_state_after_disarming (AUTO_LOITER at boot).
+        self.mode_after_disarm = FlightMode.HOLD
+        self.terminated = False
+        self.battery_warning = 0  # index into BATTERY_WARNINGS: none, low, critical, emergency
         self.armed = False
         self.setpoint: Setpoint | None = None
         self.setpoint_time = -math.inf
@@ -96,15 +128,22 @@ class FlightController:
         self._flew_since_arming = not self.motion.on_ground
         self._on_ground_since = now if self.motion.on_ground else None
         self.hold_point = (self.motion.north, self.motion.east, self.motion.down)
+        # Commander::arm sets home where the vehicle arms (COM_HOME_EN, on by default).
+        if self.motion.on_ground:
+            self.home = (self.motion.north, self.motion.east, 0.0)
         self.on_event("armed", "Armed by external command", {"force": force})
+        if self.mode is FlightMode.TAKEOFF:  # takeoff was chosen while disarmed: it starts now
+            self.hold_point = (self.motion.north, self.motion.east, -self.takeoff_height)
 
     def arming_refusal(self, now: float) -> str | None:
         """PX4-style pre-arm checks; None when the vehicle may arm."""
+        if self.terminated:
+            return "flight termination active (reboot needed)"
         if not self.battery_known:
             return "battery state unknown"
         if self.battery.fraction <= self.battery.scenario.flight.battery_reserve:
             return f"battery {self.battery.fraction:.0%} at or below the reserve"
-        if self.mode in (FlightMode.RTL, FlightMode.LAND):
+        if self.mode.prevents_arming:
             return f"not armable in {self.mode.label}"
         if self.mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
             return "offboard mode without a setpoint stream"
@@ -114,25 +153,46 @@ class FlightController:
         if not self.armed:
             return
         if not self.motion.on_ground and not force:
-            raise CommandRefusedError("Disarming denied: not landed", result=4)  # FAILED
+            raise CommandRefusedError("Disarming denied: not landed")  # Commander::disarm: DENIED
         self.armed = False
         self.on_event("disarmed", f"Disarmed by {reason}", {"reason": reason})
+        # UserModeIntention::onDisarm: back to the last user-chosen mode that allows arming.
+        after = self.mode_after_disarm
+        if self.behaviour.mode_after_disarm and not self.terminated and self.mode is not after:
+            self._enter(after, now, "disarmed")
 
     def takeoff(self, now: float, height_m: float | None = None) -> None:
-        if not self.armed:
-            raise CommandRefusedError("Takeoff denied: not armed")
-        self.takeoff_height = height_m if height_m is not None else self.params["MIS_TAKEOFF_ALT"]
+        """NAV_TAKEOFF: PX4 takes it also while disarmed (the climb starts at arming)."""
+        self._refuse_if_terminated()
+        minimum = self.params["MIS_TAKEOFF_ALT"]
+        if height_m is None:
+            height_m = minimum
+        elif height_m < minimum - 0.1:
+            # navigator/takeoff.cpp: a takeoff below home + MIS_TAKEOFF_ALT is raised to it.
+            self.on_event("takeoff_raised", f"Using minimum takeoff altitude: {minimum:.2f} m",
+                          {"asked_m": round(height_m, 2), "height_m": minimum})
+            height_m = minimum
+        self.takeoff_height = max(height_m, minimum)
         self._enter(FlightMode.TAKEOFF, now, "command")
 
     def set_mode(self, mode: FlightMode, now: float, source: str = "command") -> None:
-        if mode is self.mode:
-            return
-        if mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
-            raise CommandRefusedError("Switching to OFFBOARD denied: no setpoint stream")
+        """A mode chosen by a user (command or pilot): UserModeIntention::change."""
+        self._refuse_if_terminated()
         if mode is FlightMode.TAKEOFF:
             self.takeoff(now)
             return
+        # Always allowed while disarmed; armed, the mode must be able to run (OFFBOARD needs a stream).
+        if self.armed and mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
+            raise CommandRefusedError("Switching to OFFBOARD denied: no setpoint stream")
+        if not mode.prevents_arming:
+            self.mode_after_disarm = mode
+        if mode is self.mode:
+            return
         self._enter(mode, now, source)
+
+    def _refuse_if_terminated(self) -> None:
+        if self.terminated:  # UserModeIntention::change never leaves termination
+            raise CommandRefusedError("Mode change denied: flight termination active")
 
     def _enter(self, mode: FlightMode, now: float, source: str) -> None:
         previous = self.mode
@@ -145,6 +205,8 @@ class FlightController:
             self.rtl_height = max(self.params["RTL_RETURN_ALT"], self.motion.height)
         elif mode is FlightMode.TAKEOFF:
             self.hold_point = (self.motion.north, self.motion.east, -self.takeoff_height)
+        elif mode is FlightMode.TERMINATION:
+            self.terminated = True
         if mode is not previous:  # a repeated command (e.g. a retried takeoff) only renews the target
             self.on_event("mode", f"Mode {previous.label} -> {mode.label} ({source})",
                           {"from": previous.label, "to": mode.label, "source": source})
@@ -159,14 +221,54 @@ class FlightController:
         return self.setpoint is not None and now - self.setpoint_time <= self.params["COM_OF_LOSS_T"]
 
     # ------------------------------------------------------------------ the control step
+    def offboard_loss_action(self) -> str:
+        """What PX4 does when OFFBOARD loses its setpoints (failsafe.cpp checkModeFallback)."""
+        action = OFFBOARD_LOSS_ACTION.get(int(self.params.stored("COM_OBL_RC_ACT")), POSITION)
+        if action == POSITION and not self.behaviour.rc:
+            # A manual fallback without manual control: NAV_RCL_ACT's action instead.
+            action = RC_LOSS_ACTION.get(int(self.params.stored("NAV_RCL_ACT")), HOLD_ACTION)
+        return action
+
+    def _failsafe(self, action: str, now: float, why: str) -> None:
+        if action == DISARM:
+            self.disarm(now, force=True, reason=f"failsafe ({why})")
+        elif action == TERMINATE:
+            self.armed = False
+            self._enter(FlightMode.TERMINATION, now, "failsafe")
+            self.on_event("terminated", f"Flight termination ({why})", {"why": why})
+        elif ACTION_MODE[action] is not self.mode:
+            self._enter(ACTION_MODE[action], now, "failsafe")
+
+    def _battery_failsafe(self, now: float) -> None:
+        """BAT_LOW_THR / BAT_CRIT_THR / BAT_EMERGEN_THR warnings and COM_LOW_BAT_ACT (failsafe.cpp)."""
+        if not self.battery_known:
+            return
+        f = self.battery.fraction
+        p = self.params
+        warning = sum(f <= p[name] for name in ("BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR"))
+        if warning <= self.battery_warning:
+            self.battery_warning = warning  # a swap lowers it; only a worse level is news
+            return
+        self.battery_warning = warning
+        name = ("", "low", "critical", "emergency")[warning]
+        self.on_event("battery_warning", f"Battery level {name}: {f:.0%} remaining", {"warning": name})
+        actions = LOW_BATTERY_ACTION.get(int(self.params.stored("COM_LOW_BAT_ACT")))
+        if actions is None or warning < 2 or not self.armed or self.motion.on_ground:
+            return
+        action = actions[warning - 2]
+        if self.mode is FlightMode.LAND or (action == RETURN and self.mode is FlightMode.RTL):
+            return
+        self._failsafe(action, now, f"battery {name}")
+
     def step(self, now: float, dt: float) -> None:
         # Disarmed, there is nothing to fail safe from.
         if self.mode is FlightMode.OFFBOARD and self.armed and not self.setpoint_fresh(now):
-            action = int(self.params["COM_OBL_RC_ACT"])
+            action = self.offboard_loss_action()
             age = now - self.setpoint_time
             self.on_event("offboard_lost", f"Failsafe: offboard control lost (no setpoint for {age:.1f} s)",
                           {"age_s": round(age, 3), "action": action})
-            self._enter(OFFBOARD_LOSS_MODE.get(action, FlightMode.LAND), now, "failsafe")
+            self._failsafe(action, now, "offboard lost")
+        self._battery_failsafe(now)
         self.target = self._mode_target() if self.armed else Target((0.0, 0.0, 0.0), None)
         limits = Limits(self.params["MPC_XY_VEL_MAX"], self.params["MPC_Z_VEL_MAX_UP"],
                         self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_ACC_HOR"])
@@ -190,6 +292,8 @@ class FlightController:
         self._was_airborne = airborne
         reached = abs(self.motion.height - self.takeoff_height) < ARRIVED_M
         if self.mode is FlightMode.TAKEOFF and self.armed and reached:
+            # Commander switches the user intention to AUTO_LOITER when the takeoff is done.
+            self.mode_after_disarm = FlightMode.HOLD
             self._enter(FlightMode.HOLD, now, "takeoff complete")
         if not self.armed or airborne:
             return
@@ -217,6 +321,8 @@ class FlightController:
             return self._offboard_target()
         if self.mode is FlightMode.LAND:
             return self._land_here()
+        if self.mode is FlightMode.TERMINATION:
+            return Target((0.0, 0.0, 0.0), None)
         return self._rtl_target()
 
     def _land_here(self) -> Target:
@@ -239,8 +345,11 @@ class FlightController:
                 return Target((0.0, 0.0, 0.0), None)
             if m.height >= self.rtl_height - ARRIVED_M:
                 self.rtl_phase = "return"
-            else:
-                return Target((0.0, 0.0, -self.params["MPC_Z_VEL_MAX_UP"]), None)
+            else:  # climb, braking in time to stop at the return altitude
+                rise = self.rtl_height - m.height
+                up = min(self.params["MPC_Z_VEL_MAX_UP"], math.sqrt(rise * VERTICAL_ACCEL_MPS2),
+                         POSITION_GAIN * rise)
+                return Target((0.0, 0.0, -up), None)
         if self.rtl_phase == "return":
             if math.hypot(hn - m.north, he - m.east) < ARRIVED_M and m.ground_speed < 0.5:
                 self.rtl_phase = "descend"

@@ -22,6 +22,9 @@ class FlightMode(enum.Enum):
     HOLD = (AUTO, AUTO_LOITER)
     RTL = (AUTO, AUTO_RTL)
     LAND = (AUTO, AUTO_LAND)
+    TERMINATION = (MANUAL, 0)
+    """Flight termination: motors off for good. PX4 reports it with the MANUAL main mode
+    (mavlink/utilities get_px4_custom_mode); it is never entered by DO_SET_MODE."""
 
     @property
     def custom_mode(self) -> int:
@@ -32,6 +35,8 @@ class FlightMode(enum.Enum):
     def from_main_sub(cls, main: int, sub: int) -> FlightMode | None:
         """The mode DO_SET_MODE asks for (main in param 2, sub in param 3), None if the mock lacks it."""
         for mode in cls:
+            if mode is cls.TERMINATION:
+                continue
             m, s = mode.value
             if m == main and (s == sub or (m != AUTO and sub == 0)):
                 return mode
@@ -39,8 +44,16 @@ class FlightMode(enum.Enum):
 
     @classmethod
     def from_custom_mode(cls, custom_mode: int) -> FlightMode | None:
+        """The mode a heartbeat of the mock shows (MANUAL only ever means termination here)."""
+        if custom_mode == cls.TERMINATION.custom_mode:
+            return cls.TERMINATION
         return cls.from_main_sub((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
 
     @property
     def label(self) -> str:
         return self.name
+
+    @property
+    def prevents_arming(self) -> bool:
+        """PX4's mode_req_prevent_arming (ModeUtil/mode_requirements.cpp): RTL, LAND, termination."""
+        return self in (FlightMode.RTL, FlightMode.LAND, FlightMode.TERMINATION)

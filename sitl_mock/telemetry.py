@@ -58,6 +58,7 @@ DEFAULT_RATES = [
     StreamRate(mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, "BATTERY_STATUS", 1.0),
     StreamRate(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE", 2.0),
     StreamRate(mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION", 0.5),
+    StreamRate(mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN", 0.2),
 ]
 
 
@@ -114,6 +115,8 @@ def heartbeat(v: Vehicle, mav: Any) -> Any:
     c = v.controller
     base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED if c.armed else 0)
     status = mavlink.MAV_STATE_ACTIVE if c.armed else mavlink.MAV_STATE_STANDBY
+    if c.terminated:
+        status = mavlink.MAV_STATE_FLIGHT_TERMINATION
     return mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base,
                                 c.mode.custom_mode, status)
 
@@ -142,12 +145,15 @@ def battery_status(v: Vehicle, mav: Any) -> Any:
     mv, ca, pct = _battery_fields(v)
     voltages = [mv] + [UINT16_MAX] * 9
     consumed = b.consumed_mah if v.battery_known() else -1
-    reserve = v.scenario.flight.battery_reserve
+    # PX4's warning levels (lib/battery: BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR) as charge_state.
+    p = v.params
     if not v.battery_known():
         state = mavlink.MAV_BATTERY_CHARGE_STATE_UNDEFINED
-    elif b.fraction <= reserve * 0.5:
+    elif b.fraction <= p["BAT_EMERGEN_THR"]:
+        state = mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+    elif b.fraction <= p["BAT_CRIT_THR"]:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
-    elif b.fraction <= reserve:
+    elif b.fraction <= p["BAT_LOW_THR"]:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
     else:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
@@ -167,8 +173,8 @@ def local_position_ned(v: Vehicle, mav: Any) -> Any:
 
 def global_position_int(v: Vehicle, mav: Any) -> Any:
     m = v.controller.motion
-    n, e, d = v.reported_position()
-    lat, lon, alt = v.origin.to_global(n, e, d)
+    _, _, d = v.reported_position()
+    lat, lon, alt = v.reported_global()
     hdg = int(math.degrees(m.yaw) % 360.0 * 100)
     return mav.global_position_int_encode(v.clock.boot_ms(), int(lat * 1e7), int(lon * 1e7),
                                           int(alt * 1000), int(-d * 1000), int(m.vn * 100),
@@ -177,8 +183,7 @@ def global_position_int(v: Vehicle, mav: Any) -> Any:
 
 def gps_raw_int(v: Vehicle, mav: Any) -> Any:
     m = v.controller.motion
-    n, e, d = v.reported_position()
-    lat, lon, alt = v.origin.to_global(n, e, d)
+    lat, lon, alt = v.reported_global()
     cog = int(math.degrees(math.atan2(m.ve, m.vn)) % 360.0 * 100) if m.ground_speed > 0.1 else UINT16_MAX
     # time_usec since boot, as PX4 stamps it (world time).
     return mav.gps_raw_int_encode(v.clock.boot_ms() * 1000, mavlink.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7),
@@ -195,7 +200,7 @@ def attitude(v: Vehicle, mav: Any) -> Any:
 
 def vfr_hud(v: Vehicle, mav: Any) -> Any:
     m = v.controller.motion
-    _, _, alt = v.origin.to_global(*v.reported_position())
+    _, _, alt = v.reported_global()
     throttle = 50 if v.controller.armed and not m.on_ground else 0
     return mav.vfr_hud_encode(m.ground_speed, m.ground_speed, int(math.degrees(m.yaw) % 360), throttle,
                               alt, -m.vd)
@@ -206,15 +211,31 @@ def system_time(v: Vehicle, mav: Any) -> Any:
 
 
 def home_position(v: Vehicle, mav: Any) -> Any:
-    n, e, d = v.controller.home
-    lat, lon, alt = v.origin.to_global(n, e, d)
+    home = v.controller.home
+    lat, lon, alt = v.to_global(*home)
+    n, e, d = v.to_local(*home)
     return mav.home_position_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000), n, e, d,
                                     [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, v.clock.boot_ms() * 1000)
 
 
+def gps_global_origin(v: Vehicle, mav: Any) -> Any:
+    """EKF2's origin: the latitude/longitude/altitude of LOCAL_POSITION_NED's (0, 0, 0)."""
+    lat, lon, alt = v.to_global(*v.local_origin, 0.0)
+    return mav.gps_global_origin_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
+                                        v.clock.boot_ms() * 1000)
+
+
+def flight_information(v: Vehicle, mav: Any) -> Any:
+    """FLIGHT_INFORMATION (MAVSDK's info plugin asks for it); arming and takeoff times unknown (0)."""
+    return mav.flight_information_encode(v.clock.boot_ms(), 0, 0, 1)
+
+
 def autopilot_version(v: Vehicle, mav: Any) -> Any:
-    caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    # What the mock really honours, named as PX4 names them (mavlink_main.cpp get_capabilities);
+    # PX4 also claims MISSION_FLOAT, FTP, SET_ATTITUDE_TARGET and SET_ACTUATOR_TARGET.
+    caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
             | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
     # Version 1.15.0, release (type 255), in PX4's packing.
     sw = (1 << 24) | (15 << 16) | (0 << 8) | 255
@@ -234,5 +255,7 @@ _BUILDERS = {
     mavlink.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: home_position,
+    mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: gps_global_origin,
+    mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION: flight_information,
     mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
 }

@@ -102,7 +102,8 @@ def test_modes_parameters_and_landing(mock_autopilot_factory: Callable[..., Mock
     take_off(gcs)
     assert gcs.wait("LOCAL_POSITION_NED").z == pytest.approx(-6.0, abs=0.35)
     assert gcs.wait("EXTENDED_SYS_STATE").landed_state == M.MAV_LANDED_STATE_IN_AIR
-    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_FAILED  # not in the air
+    # Not landed: Commander::disarm refuses, which PX4 answers TEMPORARILY_REJECTED.
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert gcs.set_mode(POSCTL) == M.MAV_RESULT_ACCEPTED
     gcs.wait_mode(POSCTL)
     assert gcs.set_mode(AUTO, HOLD) == M.MAV_RESULT_ACCEPTED
@@ -153,16 +154,28 @@ def test_offboard_needs_setpoints_and_fails_safe_when_they_stop(
 def test_offboard_loss_action_return(mock_autopilot_factory: Callable[..., MockAutopilot],
                                      ground_station: GroundStation) -> None:
     gcs = ground_station
-    start_mock(mock_autopilot_factory, gcs)
+    mock = start_mock(mock_autopilot_factory, gcs)
     gcs.conn.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", struct.unpack("<f", struct.pack("<i", 3))[0],
                                 M.MAV_PARAM_TYPE_INT32)
     gcs.wait("PARAM_VALUE", condition=lambda m: m.param_id == "COM_OBL_RC_ACT")
     take_off(gcs)
-    gcs.pump(0.3, send=lambda: gcs.velocity_setpoint(2.0, 0.0, 0.0))
-    gcs.conn.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, OFFBOARD, 0, 0, 0, 0, 0)
-    gcs.pump(1.0, send=lambda: gcs.velocity_setpoint(2.0, 0.0, 0.0))
-    assert gcs.mode()[:2] == (OFFBOARD, 0)
-    gcs.wait_mode(AUTO, RTL, timeout=5)
-    gcs.wait("HEARTBEAT", timeout=60, condition=lambda hb: not hb.base_mode & 128)
+    fly_offboard(gcs)
+    # The stream stops: the failsafe returns (waited for as a state, whatever the machine's load).
+    gcs.wait_mode(AUTO, RTL, timeout=10)
+    gcs.wait("HEARTBEAT", timeout=120, condition=lambda hb: not hb.base_mode & 128)
     end = gcs.wait("LOCAL_POSITION_NED")
     assert (end.x, end.y, end.z) == pytest.approx((*TINY.flight.station_ned, 0.0), abs=0.5)
+    lost = mock.events("offboard_lost")
+    assert len(lost) == 1 and lost[0]["action"] == "return"
+
+
+def fly_offboard(gcs: GroundStation, north_mps: float = 2.0) -> None:
+    """Stream velocity setpoints, switch to OFFBOARD, and keep streaming until the vehicle is in it."""
+    gcs.pump(0.3, send=lambda: gcs.velocity_setpoint(north_mps, 0.0, 0.0))
+    gcs.conn.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, OFFBOARD, 0, 0, 0, 0, 0)
+    deadline = time.monotonic() + 10.0
+    while True:
+        received = gcs.pump(0.1, send=lambda: gcs.velocity_setpoint(north_mps, 0.0, 0.0))
+        if any(m.get_type() == "HEARTBEAT" and (m.custom_mode >> 16) & 0xFF == OFFBOARD for m in received):
+            return
+        assert time.monotonic() < deadline, "the vehicle never showed OFFBOARD"

@@ -59,6 +59,8 @@ async def test_connect_arm_takeoff_offboard_battery_rtl(mavsdk_mock: MavsdkSide)
     assert await tel.health_all_ok()
     home = await tel.home()
     station_n, station_e = PAPER.flight.station_ned
+    assert await action.get_takeoff_altitude() == pytest.approx(2.5)  # PX4's MIS_TAKEOFF_ALT
+    await action.set_takeoff_altitude(PAPER.flight.altitude_m)
     assert await action.get_takeoff_altitude() == pytest.approx(PAPER.flight.altitude_m)
     battery = await tel.battery()
     assert battery.remaining_percent == pytest.approx(100.0)
