@@ -55,12 +55,13 @@ async def test_param_info_mission_raw_and_telemetry_plugins(mavsdk_mock: MavsdkS
         assert home.latitude_deg == pytest.approx(station.lat_deg, abs=1e-6)
         assert home.longitude_deg == pytest.approx(station.lon_deg, abs=1e-6)
         assert home.absolute_altitude_m == pytest.approx(station.alt_m, abs=0.01)
-        pv = await tel.position_velocity_ned()
+        pv = await wait_for(tel.subscribe_position_velocity_ned(),
+                            lambda p: math.isfinite(p.position.north_m), 10)
         assert math.hypot(pv.position.north_m, pv.position.east_m) < 1e-3  # the boot position is (0, 0)
         battery = await wait_for(tel.subscribe_battery(), lambda b: math.isfinite(b.remaining_percent), 10)
         assert battery.remaining_percent == pytest.approx(100.0)
-        gps = await tel.gps_info()
-        assert gps.num_satellites > 0
+        gps = await wait_for(tel.subscribe_gps_info(), lambda g: g.num_satellites > 0, 10)
+        assert gps.num_satellites == 14
         await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 10)
         health = await wait_for(tel.subscribe_health(), lambda h: h.is_home_position_ok, 10)
         assert health.is_global_position_ok and health.is_armable
