@@ -47,6 +47,8 @@ REJECT_REPORT_EVERY_S = 2.0  # wall seconds between reports of rejected setpoint
 # with one id (mavlink/streams/STATUSTEXT.hpp).
 STATUSTEXT_MAX = 127
 STATUSTEXT_CHUNK = 50
+FTP_NAK = 129  # MAVLink FTP opcode
+FTP_ERR_UNKNOWN_COMMAND = 7
 SETTLE_S = 2.0  # wall seconds, at exit, for the broker to acknowledge what is in flight
 DEFAULT_OVER_ROUTE_M = 3.0
 
@@ -409,6 +411,18 @@ class Autopilot:
             link.send(link.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                            msg.get_srcComponent()))
 
+    def on_file_transfer(self, link: Link, msg: Any) -> None:
+        """MAVLink FTP, which PX4 has (mavlink_ftp.cpp) and the mock has not: every request gets a NAK
+        "unknown command", so that a client (MAVProxy's parameter download) falls back at once."""
+        if msg.target_system not in (0, 1) or msg.target_component not in (0, 1):
+            return
+        request = bytes(msg.payload)
+        seq = int.from_bytes(request[0:2], "little")
+        header = ((seq + 1) % 65536).to_bytes(2, "little") + bytes([request[2], FTP_NAK, 1, request[3], 0, 0])
+        payload = header + bytes(4) + bytes([FTP_ERR_UNKNOWN_COMMAND])
+        link.send(link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                         list(payload.ljust(251, b"\0"))))
+
     # The mission protocol (mavlink_mission.cpp) over an empty store: a download gets a count of 0,
     # a clear or an empty upload is acknowledged, items cannot be stored.
     def on_mission_request_list(self, link: Link, msg: Any) -> None:
@@ -469,6 +483,7 @@ _MESSAGE_HANDLERS = {
     "PARAM_SET": Autopilot.on_param_set,
     "TIMESYNC": Autopilot.on_timesync,
     "PING": Autopilot.on_ping,
+    "FILE_TRANSFER_PROTOCOL": Autopilot.on_file_transfer,
     "MISSION_REQUEST_LIST": Autopilot.on_mission_request_list,
     "MISSION_CLEAR_ALL": Autopilot.on_mission_clear_all,
     "MISSION_COUNT": Autopilot.on_mission_count,
