@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import statistics
 import subprocess
 import sys
@@ -34,6 +33,7 @@ import psutil
 from companion.flight.guidance import Guidance, SlotPlan
 from companion.flight.speed_policy import SpeedPolicy
 from companion.flight.state_mapping import StateMapper
+from companion.ports import free_port
 from companion.vehicle.interface import FlightMode, Telemetry
 from policies.artifacts.artifact import write_artifact
 from policies.exact.solver import solve_average
@@ -72,7 +72,7 @@ def bench_decisions(scenario: Scenario, runs: int, calls: int) -> dict[str, tupl
             state = mapper.read(t, time.monotonic()).state
             assert state is not None
             level = policy.speed_level(state.global_location, max(state.energy, 1))
-            SlotPlan(i * 1.0, (state.global_location + 0.5) * scenario.route.location_step_m,
+            SlotPlan(i * 1.0, route.location_centre_along_m(state.global_location),
                      scenario.uav.speeds_mps[level], scenario.uav.slot_s)
             decisions.append(time.perf_counter_ns() - t0)
     out = {"table lookup": percentiles(lookups), "whole decision (table)": percentiles(decisions)}
@@ -110,14 +110,8 @@ class FlightFigures:
     rss_mb: float
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 def fly_once(scenario_name: str, policy: Path, speedup: float, slots: int, work: Path) -> FlightFigures:
-    port = _free_udp_port()
+    port = free_port("udp")
     slot_log = work / f"slots-{speedup:g}-{time.monotonic_ns()}.jsonl"
     companion = subprocess.Popen(
         [sys.executable, "-m", "companion", "fly", "--connect", f"udpin://0.0.0.0:{port}",

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from companion.iot.collector import IotCollector
 from companion.iot.packet_store import PacketStore
+from companion.ports import free_port
 
 PUBLISHER = """
 import asyncio, json, sys, time
@@ -61,14 +62,8 @@ asyncio.run(main())
 """
 
 
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 def start_mosquitto(directory: Path) -> tuple[subprocess.Popen[bytes], int]:
-    port = free_port()
+    port = free_port("tcp")
     config = directory / "mosquitto.conf"
     config.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence false\n"
                       f"user {getpass.getuser()}\nmax_queued_messages 100000\n")

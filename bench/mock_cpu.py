@@ -17,7 +17,6 @@ import asyncio
 import json
 import os
 import shutil
-import socket
 import statistics
 import subprocess
 import sys
@@ -35,6 +34,8 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 
+from companion.ports import free_port
+
 SPEED = 5.0  # paper's speed level 0
 
 
@@ -45,12 +46,6 @@ class Run:
     flight_cpu: float
     ok: bool
     why: str
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def cpu_seconds(p: psutil.Process) -> float:
@@ -66,7 +61,7 @@ async def reach_height(tel: TelemetryAsync, height_m: float) -> None:
 
 async def one_run(speedup: float, steady_s: float, idle_s: float, workdir: Path,
                   offboard_loss_s: float | None) -> Run:
-    port = free_port()
+    port = free_port("udp")
     log = workdir / f"truth-{speedup:g}-{port}.jsonl"
     command = [sys.executable, "-m", "sitl_mock", "--scenario", "paper", "--speedup", str(speedup),
                "--connect", f"udpout://127.0.0.1:{port}", "--log", str(log)]

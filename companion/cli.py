@@ -8,18 +8,14 @@ import json
 import logging
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-from companion.flight.mission import FlightConfig, Mission
+from companion.demo import add_demo
+from companion.flight.mission import FlightConfig
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
-from companion.iot.broker import BrokerUrlError
-from companion.report.summary import FlightSummary, summarize, table
-from companion.vehicle.interface import VehicleError
-from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
+from companion.iot.broker import BrokerAddress, BrokerUrlError
+from companion.report.summary import table
+from companion.run import fly
 from policies.world.scenario import ScenarioError, load
-
-if TYPE_CHECKING:
-    from companion.services import IotSide
 
 log = logging.getLogger("companion")
 
@@ -44,8 +40,9 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--take-over", action="store_true", help="take over a vehicle already flying")
     p.add_argument("--charges", type=int, metavar="N", help="end on the route after N charges")
     p.add_argument("--slots", type=int, metavar="N", help="end after N slots")
-    p.add_argument("--time-scale", type=float, metavar="K",
-                   help="the autopilot's clock runs K× the wall clock (default: measured)")
+    p.add_argument("--speedup", type=float, metavar="K",
+                   help="the autopilot's clock runs K× the wall clock, as the mock's --speedup K "
+                        "(default: measured)")
     p.add_argument("--store", type=Path, default=Path("companion-packets.sqlite"), metavar="FILE",
                    help="durable packet store (SQLite; default ./companion-packets.sqlite)")
     p.add_argument("--slot-log", type=Path, metavar="FILE", help="each slot as seen and flown (JSON lines)")
@@ -60,8 +57,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="companion", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_fly(sub)
-    from companion.demo import add_demo
-
     add_demo(sub)
     return parser
 
@@ -80,8 +75,6 @@ def _fly(args: argparse.Namespace) -> int:
     try:
         scenario = load(args.scenario)
         policy = SpeedPolicy.load(args.policy, scenario)
-        from companion.iot.broker import BrokerAddress
-
         for url in (args.mqtt, args.ground_mqtt):
             if url is not None:
                 BrokerAddress.parse(url)
@@ -91,7 +84,7 @@ def _fly(args: argparse.Namespace) -> int:
         print(f"companion: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
-                          max_slots=args.slots, time_scale=args.time_scale, slot_log=args.slot_log)
+                          max_slots=args.slots, speedup=args.speedup, slot_log=args.slot_log)
     summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
                               keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt))
     print(table(summary))
@@ -103,50 +96,3 @@ def _fly(args: argparse.Namespace) -> int:
         return EXIT_VEHICLE
     return EXIT_OK
 
-
-async def fly(
-    config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path,
-    keep_collecting: bool = False, ground_mqtt: str | None = None,
-) -> FlightSummary:
-    """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
-    from companion.flight.safety import on_stop_signals
-    from companion.services import IotSide as Side
-
-    async with Side(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt) as iot:
-        mission = await fly_mission(config, connect, iot)
-        if keep_collecting and iot.collector is not None and not mission.result.outcome.startswith("stopped"):
-            stop = asyncio.Event()
-            on_stop_signals(lambda _name: stop.set())
-            log.info("flight over (%s); collecting IoT packets until stopped", mission.result.outcome)
-            await stop.wait()
-        elif iot.collector is not None:
-            # The last slot's packets are still on their way.
-            await asyncio.sleep(mission.clock.wall_seconds(config.scenario.uav.slot_s) + 0.3)
-        return summarize(config.scenario, config.policy, mission.result, iot.collector)
-
-
-async def fly_mission(config: FlightConfig, connect: str, iot: IotSide) -> Mission:
-    """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome."""
-    from companion.flight.safety import on_stop_signals
-
-    vehicle = MavsdkVehicle()
-    mission = Mission(config, vehicle, iot.reporter, iot.collector)
-    on_stop_signals(mission.stop)
-    connecting = asyncio.ensure_future(vehicle.connect(connect))
-    try:
-        # A signal while waiting for the autopilot ends the wait too.
-        while not connecting.done() and mission.stop_requested is None:
-            await asyncio.wait({connecting}, timeout=0.1)
-        if mission.stop_requested is not None:
-            connecting.cancel()
-            mission.result.outcome = mission.stop_requested
-            return mission
-        connecting.result()
-    except VehicleError as exc:
-        log.error("%s", exc)
-        mission.result.outcome = f"vehicle_error: {exc}"
-    else:
-        await mission.run()
-    finally:
-        await vehicle.close()
-    return mission

@@ -16,7 +16,6 @@ import importlib
 import json
 import logging
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -26,7 +25,10 @@ from typing import Any
 
 from companion.flight.mission import FlightConfig
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
+from companion.ports import free_port
 from companion.report.summary import FlightSummary, summarize, table
+from companion.run import fly_mission
+from companion.services import MqttServices
 from policies.world.scenario import Scenario, ScenarioError, load
 
 log = logging.getLogger(__name__)
@@ -84,12 +86,6 @@ def shipped_policy(scenario: Scenario, out: Path) -> Path:
                           hyperparameters={}, steps=None, seed=None)
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 class MockProcess:
     """The mock autopilot, started through its command line; `stop()` returns its summary."""
 
@@ -127,15 +123,15 @@ class MockProcess:
 
 async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolicy
                 ) -> tuple[FlightSummary, dict[str, Any]]:
-    from companion.cli import fly_mission
+    # Imported here, not at the top: amqtt takes ~0.4 s to import, and `companion fly` (which shares
+    # the command line with the demo) never needs it.
     from companion.iot.embedded_broker import EmbeddedBroker
-    from companion.services import IotSide
 
     out: Path = args.out
     broker: EmbeddedBroker | None = None
     mqtt = args.mqtt
     if mqtt is None:
-        broker = EmbeddedBroker()
+        broker = EmbeddedBroker(free_port("tcp"))
         await broker.start()
         mqtt = broker.url
         log.info("embedded MQTT broker at %s", mqtt)
@@ -143,11 +139,11 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
     store.unlink(missing_ok=True)
     slot_log = out / "slots.jsonl"
     config = FlightConfig(scenario=scenario, policy=policy, charges=args.charges, slot_log=slot_log)
-    port = _free_udp_port()
+    port = free_port("udp")
     mock = MockProcess(scenario, port, mqtt, args.speedup, args.seed, out)
     started = time.monotonic()
     try:
-        async with IotSide(mqtt, uav_id="demo", store=store) as iot:
+        async with MqttServices(mqtt, uav_id="demo", store=store) as iot:
             mock.start()
             mission = await fly_mission(config, f"udpin://0.0.0.0:{port}", iot)
             mock_summary = await asyncio.to_thread(mock.stop)
@@ -170,7 +166,7 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
     return replace(summary), extra
 
 
-async def _settle(iot: Any, published: int, timeout_s: float = 5.0) -> None:
+async def _settle(iot: MqttServices, published: int, timeout_s: float = 5.0) -> None:
     """Wait until the store holds what the mock published (or a while)."""
     deadline = time.monotonic() + timeout_s
     while iot.collector is not None and time.monotonic() < deadline:

@@ -1,4 +1,5 @@
-"""The MQTT side of a flight, started before it and stopped after: reporter, packet store, collector.
+"""The MQTT services around a flight, started before it and stopped after: the reporter, the packet
+store, the collector and (with a ground broker) the forwarder.
 
 Kept apart from the flight so that whoever runs it (the `fly` command, the demo) decides when the
 collection ends: the demo stops the mock autopilot first, so that every packet it published is in.
@@ -18,7 +19,7 @@ from companion.report.reporter import Reporter
 log = logging.getLogger(__name__)
 
 
-class IotSide:
+class MqttServices:
     def __init__(self, mqtt: str | None, *, uav_id: str, store: Path, ground_mqtt: str | None = None) -> None:
         self.mqtt = mqtt
         self.reporter = Reporter(mqtt, uav_id=uav_id)
@@ -29,7 +30,7 @@ class IotSide:
         self.forwarder = (Forwarder(self.store, ground_mqtt, uav_id=uav_id)
                           if self.store is not None and ground_mqtt is not None else None)
 
-    async def __aenter__(self) -> IotSide:
+    async def __aenter__(self) -> MqttServices:
         self.reporter.online()
         if self.collector is not None:
             self.collector.start()

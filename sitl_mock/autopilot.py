@@ -139,7 +139,7 @@ class Autopilot:
         tasks = [asyncio.create_task(self.publisher.run(), name="iot-publisher")]
         control = None
         if self.config.control_port is not None:
-            control = await open_control_channel(self, self.config.control_port)
+            control, self.control_port = await open_control_channel(self, self.config.control_port)
         self.truth.write({"kind": "start", "schema": SCHEMA, "t": 0.0, "scenario": self.scenario.name,
                           "fingerprint": self.scenario.fingerprint(), "speedup": self.config.speedup,
                           "seed": self.config.seed, "home_ned": list(self.controller.home),
@@ -251,6 +251,15 @@ class Autopilot:
         })
 
     # ------------------------------------------------------------------ faults
+    def inject(self, fault: Fault) -> float:
+        """A fault from the control channel: applied now, or at its time."""
+        now = self.clock.now()
+        if fault.at_s is None or fault.at_s <= now:
+            self.apply_fault(fault, now)
+        else:
+            self.schedule.add(fault)
+        return now
+
     def apply_fault(self, fault: Fault, now: float) -> None:
         f, kind = self.faults, fault.kind
         details: dict[str, Any] = dict(fault.args)

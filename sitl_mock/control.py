@@ -10,18 +10,29 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, Protocol, cast
 
-from sitl_mock.faults import FaultError, parse_request
-
-if TYPE_CHECKING:
-    from sitl_mock.autopilot import Autopilot
+from sitl_mock.faults import Fault, FaultError, parse_request
 
 log = logging.getLogger(__name__)
 
 
+class Controllable(Protocol):
+    """What the control channel needs of the mock (`sitl_mock.autopilot.Autopilot`)."""
+
+    def status(self) -> dict[str, Any]:
+        """The vehicle's true state and the counters."""
+        ...
+
+    def stop(self) -> None: ...
+
+    def inject(self, fault: Fault) -> float:
+        """Apply `fault` now, or schedule it for its time; returns the world time now."""
+        ...
+
+
 class _ControlProtocol(asyncio.DatagramProtocol):
-    def __init__(self, autopilot: Autopilot) -> None:
+    def __init__(self, autopilot: Controllable) -> None:
         self.autopilot = autopilot
         self.transport: asyncio.DatagramTransport | None = None
 
@@ -38,7 +49,7 @@ class _ControlProtocol(asyncio.DatagramProtocol):
             self.transport.sendto(json.dumps(reply).encode(), addr)
 
 
-def answer(autopilot: Autopilot, data: bytes) -> dict[str, Any]:
+def answer(autopilot: Controllable, data: bytes) -> dict[str, Any]:
     try:
         request = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -56,17 +67,13 @@ def answer(autopilot: Autopilot, data: bytes) -> dict[str, Any]:
         fault = parse_request(request)
     except FaultError as exc:
         return {"ok": False, "error": str(exc)}
-    now = autopilot.clock.now()
-    if fault.at_s is None or fault.at_s <= now:
-        autopilot.apply_fault(fault, now)
-    else:
-        autopilot.schedule.add(fault)
+    now = autopilot.inject(fault)
     return {"ok": True, "fault": fault.kind, "t": round(now, 3)}
 
 
-async def open_control_channel(autopilot: Autopilot, port: int) -> asyncio.DatagramTransport:
+async def open_control_channel(autopilot: Controllable, port: int) -> tuple[asyncio.DatagramTransport, int]:
+    """Listen on 127.0.0.1:`port` (0: a port the kernel picks); returns the transport and the port bound."""
     loop = asyncio.get_running_loop()
     transport, _ = await loop.create_datagram_endpoint(lambda: _ControlProtocol(autopilot),
                                                        local_addr=("127.0.0.1", port))
-    autopilot.control_port = transport.get_extra_info("sockname")[1]
-    return transport
+    return transport, int(transport.get_extra_info("sockname")[1])

@@ -40,7 +40,7 @@ def mock_autopilot_factory(tmp_path: Path) -> Iterator[Callable[..., MockAutopil
     """Start `sitl_mock` processes: `mock_autopilot_factory(connect=URL, scenario=..., speedup=...)`.
 
     Returns a started `tests/mock_autopilot.py:MockAutopilot`; every mock is stopped at the end.
-    Pick the link's port with `free_udp_port()` (from mock_autopilot) and listen there first.
+    Pick the link's port with `free_port()` (from mock_autopilot) and listen there first.
     """
     mocks: list[MockAutopilot] = []
 

@@ -23,24 +23,6 @@ from policies.world.scenario import load
 ROUTE_ALTITUDE_TOLERANCE_M = 1.0
 
 
-_handed_out: set[int] = set()
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that nothing is bound to right now, and never handed out before here.
-
-    The kernel may offer a port again as soon as the probe closes it; two probes in a row (two links
-    of one test) must not get the same one before either is bound.
-    """
-    while True:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            port = int(probe.getsockname()[1])
-        if port not in _handed_out:
-            _handed_out.add(port)
-            return port
-
-
 class MockAutopilot:
     """One `sitl_mock` process; `truth()` reads its ground-truth log, `control()` talks to it."""
 

@@ -15,14 +15,9 @@ import subprocess
 import time
 from pathlib import Path
 
+from companion.ports import free_port
+
 MOSQUITTO = "/usr/sbin/mosquitto"
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def port_answers(host: str, port: int) -> bool:
@@ -40,7 +35,7 @@ class MosquittoBroker:
 
     def __init__(self, directory: Path, *, persistence: bool = False, port: int | None = None) -> None:
         self.directory = directory
-        self.port = port if port is not None else free_port()
+        self.port = port if port is not None else free_port("tcp")
         self.persistence = persistence
         self.config = directory / "mosquitto.conf"
         self.log = directory / "mosquitto.log"

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from companion.vehicle.interface import Setpoint
 from policies.world.route import RouteGeometry
 from policies.world.scenario import Scenario
 
@@ -38,14 +39,6 @@ BRAKING_MPS2 = 2.5
 that a vehicle lagging its setpoint still stops on the point instead of overshooting it."""
 ARRIVE_GAIN = 1.0
 """1/s: within the last metres, the speed toward the point is this times the distance left."""
-
-
-@dataclass(frozen=True)
-class Setpoint:
-    north_mps: float
-    east_mps: float
-    down_mps: float
-    yaw_deg: float
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import logging
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import IO, Any, Protocol
 
 from companion.flight.setpoint_stream import StreamFigures
 
@@ -65,3 +67,35 @@ class FlightResult:
     first_slot: int | None = None
     end_slot: int | None = None
     """The slot at which the flight ended (not flown)."""
+
+
+class FlightLog:
+    """Where each slot's record goes: the result, the reporting (with the packets of the slot
+    before), and the slot log file (JSON lines) when one is asked for."""
+
+    def __init__(self, result: FlightResult, reporting: Reporting, packets: PacketCounting | None,
+                 slot_log: Path | None) -> None:
+        self.result = result
+        self.reporting = reporting
+        self.packets = packets
+        self.slot_log_path = slot_log
+        self._file: IO[str] | None = None
+
+    def open(self) -> None:
+        if self.slot_log_path is not None:
+            self._file = self.slot_log_path.open("w", encoding="utf-8")
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def record(self, record: SlotRecord) -> None:
+        self.result.records.append(record)
+        report = {key: value for key, value in asdict(record).items() if value not in (None, ())}
+        if record.slot - 1 >= (self.result.first_slot or 0) and self.packets is not None:
+            report["packets_previous_slot"] = self.packets.packets_in_slot(record.slot - 1)
+        self.reporting.slot(report)
+        if self._file is not None:
+            self._file.write(json.dumps(asdict(record)) + "\n")
+            self._file.flush()

@@ -1,9 +1,10 @@
 """Streams velocity setpoints continuously, whatever the slot loop is doing.
 
-The slot loop decides once a slot *what* to fly (a `steer` function of the newest telemetry); this
-task turns it into a setpoint at a steady rate. PX4 leaves OFFBOARD when setpoints stop for
-COM_OF_LOSS_T (1 s of the autopilot's time), so the rate is set in autopilot time: 25 Hz of it, which
-is more on the wall clock when the mock runs faster than real time (capped, to spare the CPU).
+The slot loop decides once a slot *what* to fly (a course, kept by `companion.flight.steering`); this
+task asks the steering for the setpoint of the newest telemetry at a steady rate and sends it.
+PX4 leaves OFFBOARD when setpoints stop for COM_OF_LOSS_T (1 s of the autopilot's time), so the rate
+is set in autopilot time: 25 Hz of it, which is more on the wall clock when the mock runs faster than
+real time (capped, to spare the CPU).
 """
 
 from __future__ import annotations
@@ -13,13 +14,12 @@ import contextlib
 import logging
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
-from companion.flight.guidance import Setpoint
 from companion.flight.safety import Authority
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import Telemetry, Vehicle, VehicleError
+from companion.vehicle.interface import Setpoint, Telemetry, Vehicle, VehicleError
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +27,14 @@ AUTOPILOT_HZ = 25.0
 MAX_WALL_HZ = 250.0
 MIN_WALL_HZ = 25.0
 
-Steer = Callable[[Telemetry], Setpoint]
+
+
+class SetpointSource(Protocol):
+    """What the stream sends: `companion.flight.steering.Steering` in flight."""
+
+    def setpoint(self, t: Telemetry) -> Setpoint | None:
+        """The setpoint for the newest telemetry; None: nothing to send now."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -44,11 +51,12 @@ class StreamFigures:
 
 
 class SetpointStream:
-    def __init__(self, vehicle: Vehicle, clock: AutopilotClock, authority: Authority) -> None:
+    def __init__(self, vehicle: Vehicle, clock: AutopilotClock, authority: Authority,
+                 source: SetpointSource) -> None:
         self.vehicle = vehicle
         self.clock = clock
         self.authority = authority
-        self.steer: Steer | None = None
+        self.source = source
         # Running figures (a flight may last hours at 250 Hz: no list of every setpoint).
         self._sent = 0
         self._gap_count = 0
@@ -63,7 +71,6 @@ class SetpointStream:
             self._task = asyncio.create_task(self._run(), name="setpoint-stream")
 
     async def stop(self) -> None:
-        self.steer = None
         if self._task is not None:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -71,7 +78,7 @@ class SetpointStream:
             self._task = None
 
     def period_s(self) -> float:
-        wall_hz = min(max(AUTOPILOT_HZ * self.clock.rate, MIN_WALL_HZ), MAX_WALL_HZ)
+        wall_hz = min(max(AUTOPILOT_HZ * self.clock.speedup, MIN_WALL_HZ), MAX_WALL_HZ)
         return 1.0 / wall_hz
 
     async def _run(self) -> None:
@@ -79,10 +86,13 @@ class SetpointStream:
         last: float | None = None
         while True:
             period = self.period_s()
-            steer, telemetry = self.steer, self.vehicle.latest()
-            if steer is not None and telemetry is not None and not self.authority.released:
+            telemetry = self.vehicle.latest()
+            setpoint = None
+            if telemetry is not None and not self.authority.released:
+                setpoint = self.source.setpoint(telemetry)
+            if setpoint is not None:
                 try:
-                    await self.vehicle.set_velocity_ned(*_fields(steer(telemetry)))
+                    await self.vehicle.set_velocity_ned(setpoint)
                 except VehicleError as exc:
                     log.warning("%s", exc)
                 now = time.monotonic()
@@ -92,7 +102,7 @@ class SetpointStream:
                     self._gap_sum += gap
                     self._gap_sum_squares += gap * gap
                     self._gap_max = max(self._gap_max, gap)
-                    self._streaming_autopilot_s += gap * self.clock.rate
+                    self._streaming_autopilot_s += gap * self.clock.speedup
                 last = now
                 self._sent += 1
             else:
@@ -115,6 +125,3 @@ class SetpointStream:
             jitter_ms=math.sqrt(variance) * 1000.0,
         )
 
-
-def _fields(s: Setpoint) -> tuple[float, float, float, float]:
-    return s.north_mps, s.east_mps, s.down_mps, s.yaw_deg

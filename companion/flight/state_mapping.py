@@ -1,6 +1,6 @@
 """Telemetry → the model's state (cell, location, energy), as SPEC.md maps it, and the sanity checks.
 
-A reading that cannot be trusted never becomes a wild setpoint or a crash: `read_state` says what is
+A reading that cannot be trusted never becomes a wild setpoint or a crash: `StateMapper.read` says what is
 wrong (`TelemetryFault`) and the caller applies the stated behaviour (docs/companion.md):
 
 - position not finite, or no telemetry for `stale_after_s` → no state this time: hover, and HOLD if
@@ -15,7 +15,7 @@ wrong (`TelemetryFault`) and the caller applies the stated behaviour (docs/compa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 from companion.vehicle.interface import Telemetry
@@ -26,6 +26,8 @@ from policies.world.scenario import Scenario
 JUMP_SPEED_FACTOR = 3.0
 JUMP_MARGIN_M = 2.0
 JUMPS_BELIEVED_AFTER = 3
+CARRY_LIMIT_S = 1.0
+"""A reading is carried forward (or back) to another time only within this many autopilot seconds."""
 
 
 class TelemetryFault(Enum):
@@ -57,6 +59,43 @@ class StateReading:
     faults: frozenset[TelemetryFault]
 
 
+def jump_reach_m(max_speed_mps: float, elapsed_s: float) -> float:
+    """How far the vehicle can have moved in `elapsed_s`: farther is a jump."""
+    return JUMP_SPEED_FACTOR * max_speed_mps * max(elapsed_s, 0.0) + JUMP_MARGIN_M
+
+
+def battery_at(t: Telemetry, autopilot_s: float) -> float | None:
+    """The battery fraction at `autopilot_s`, carried from its reading at the current it reported.
+
+    BATTERY_STATUS comes at its own rate (1 Hz by PX4's default, a whole slot), so a reading is
+    older than the position it arrives with. The resolution stays the reading's own: widening it by
+    the carry's doubt lets the model's prediction win where it has drifted from the battery, which
+    measured worse.
+    """
+    fraction = t.battery_fraction
+    read_s = t.battery_time_s if math.isfinite(t.battery_time_s) else t.autopilot_time_s
+    age = autopilot_s - read_s
+    if fraction is None or not math.isfinite(t.battery_drain_per_s) or not abs(age) < CARRY_LIMIT_S:
+        return fraction
+    return fraction - t.battery_drain_per_s * age
+
+
+def carried_to(t: Telemetry | None, autopilot_s: float) -> Telemetry | None:
+    """The snapshot carried to `autopilot_s`: forward when it is older (position comes at 20 Hz of the
+    autopilot's time at best, less under a speedup), back when the loop woke a little late and a newer
+    one is in. Position at its velocity, battery at its reported current."""
+    if t is None or not math.isfinite(t.autopilot_time_s):
+        return t
+    age = autopilot_s - t.autopilot_time_s
+    if not -CARRY_LIMIT_S < age < CARRY_LIMIT_S:
+        return t
+    return replace(t, autopilot_time_s=autopilot_s,
+                   north_m=t.north_m + t.velocity_north_mps * age,
+                   east_m=t.east_m + t.velocity_east_mps * age,
+                   down_m=t.down_m + t.velocity_down_mps * age,
+                   battery_fraction=battery_at(t, autopilot_s), battery_time_s=autopilot_s)
+
+
 def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, predicted: int | None) -> int:
     """e from the battery fraction; where the reading's resolution leaves two values possible, the
     one nearest to the model's prediction (a battery read in 1 % steps cannot tell 0.67 % units apart)."""
@@ -84,8 +123,8 @@ class JumpGuard:
             return False
         if self._last is not None:
             t0, n0, e0 = self._last
-            reach = JUMP_SPEED_FACTOR * self.max_speed * max(t.autopilot_time_s - t0, 0.0) + JUMP_MARGIN_M
-            if math.hypot(t.north_m - n0, t.east_m - e0) > reach:
+            moved = math.hypot(t.north_m - n0, t.east_m - e0)
+            if moved > jump_reach_m(self.max_speed, t.autopilot_time_s - t0):
                 self.jumped = True
                 return False
         self._last = (t.autopilot_time_s, t.north_m, t.east_m)
@@ -126,8 +165,7 @@ class StateMapper:
         north, east = t.north_m, t.east_m
         if self._last is not None:
             t0, n0, e0, _ = self._last
-            elapsed = max(t.autopilot_time_s - t0, 0.0)
-            reach = JUMP_SPEED_FACTOR * self.max_speed * elapsed + JUMP_MARGIN_M
+            reach = jump_reach_m(self.max_speed, t.autopilot_time_s - t0)
             if math.hypot(north - n0, east - e0) > reach and self._jumps + 1 < JUMPS_BELIEVED_AFTER:
                 self._jumps += 1
                 faults.add(TelemetryFault.JUMP)
@@ -141,7 +179,7 @@ class StateMapper:
         if projection.cross_m > self.off_route_m:
             faults.add(TelemetryFault.OFF_ROUTE)
 
-        fraction = t.battery_fraction
+        fraction = battery_at(t, t.autopilot_time_s)
         if fraction is None or not math.isfinite(fraction) or not -0.05 <= fraction <= 1.05:
             faults.add(TelemetryFault.BATTERY_UNKNOWN)
             energy = self.predicted_energy if self.predicted_energy is not None else 0

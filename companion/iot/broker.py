@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import random
 import ssl
-from collections.abc import Callable, Coroutine
+from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlsplit
@@ -120,6 +121,41 @@ def settle(client: aiomqtt.Client) -> None:
     ended = client._disconnected
     if ended.done() and not ended.cancelled():
         ended.exception()
+
+
+async def reconnecting(
+    who: str,
+    broker: BrokerAddress,
+    backoff: Backoff,
+    new_client: Callable[[], aiomqtt.Client],
+    session: Callable[[aiomqtt.Client], Awaitable[bool]],
+    *,
+    log: logging.Logger,
+    on_drop: Callable[[], None] = lambda: None,
+    give_up: Callable[[], bool] = lambda: False,
+) -> None:
+    """Run `session` on a connection of its own, and again on a new one after a backoff whenever the
+    connection ends, until `session` returns True (done) or, after a drop, `give_up()` says so.
+
+    `session` runs inside `async with client` and resets the backoff once its connection works;
+    whatever it raises ends only the connection, never the caller: the flight goes on.
+    """
+    while True:
+        client = new_client()
+        try:
+            async with client:
+                if await session(client):
+                    return
+        except aiomqtt.MqttError as error:
+            log.warning("%s: broker %s: %s", who, broker.url, error)
+        except Exception:
+            log.exception("%s: connection dropped after an unexpected error", who)
+        finally:
+            on_drop()
+            settle(client)
+        if give_up():
+            return
+        await asyncio.sleep(backoff.delay())
 
 
 class RunningTask:

@@ -22,10 +22,10 @@ from collections import Counter
 
 import aiomqtt
 
-from companion.iot.broker import Backoff, BrokerAddress, RunningTask, make_client, settle
+from companion.iot.broker import Backoff, BrokerAddress, RunningTask, make_client, reconnecting
 from companion.iot.packet_store import PacketStore, Received, StoreOutcome
+from companion.iot.topics import IOT_TOPIC
 
-IOT_TOPIC = "fastorslow/iot/#"
 LOG = logging.getLogger(__name__)
 
 
@@ -108,46 +108,34 @@ class IotCollector:
 
     async def run(self) -> None:
         """Collect until cancelled, reconnecting with backoff whenever the broker or the store fails."""
-        while True:
-            try:
-                await self._session()
-            except aiomqtt.MqttError as error:
-                LOG.warning("IoT collector: broker %s: %s", self.broker.url, error)
-            except sqlite3.Error as error:
-                LOG.error("IoT collector: the store could not commit (%s); nothing of the batch was acked, "
-                          "the broker resends it after the reconnection", error)
-            except Exception:
-                # Whatever went wrong, the flight goes on and the broker keeps what was not acked.
-                LOG.exception("IoT collector: connection dropped after an unexpected error")
-            self._subscribed.clear()
-            await asyncio.sleep(self.backoff.delay())
+        await reconnecting("IoT collector", self.broker, self.backoff, self._new_client, self._session,
+                           log=LOG, on_drop=self._subscribed.clear)
 
-    async def _session(self) -> None:
+    def _new_client(self) -> aiomqtt.Client:
         client = make_client(self.broker, identifier=self.client_id, persistent_session=True)
         # aiomqtt 2.5 exposes no manual ack; paho-mqtt underneath acks QoS 1 when its on_message
         # returns, i.e. before we stored anything, unless told otherwise.
-        paho = client._client
-        paho.manual_ack_set(True)
-        try:
-            await self._collect(client)
-        finally:
-            settle(client)
+        client._client.manual_ack_set(True)
+        return client
 
-    async def _collect(self, client: aiomqtt.Client) -> None:
-        async with client:
-            # Consume before the SUBACK: a broker holding queued packets for our session may send
-            # them first and wait for their acks before it answers the SUBSCRIBE (amqtt does).
-            consuming = asyncio.create_task(self._consume(client))
-            try:
-                await client.subscribe(self.topic, qos=1)
-                self._connections += 1
-                self._subscribed.set()
-                self.backoff.reset()
-                LOG.info("IoT collector: subscribed to %s at %s", self.topic, self.broker.url)
-                await consuming
-            finally:
-                consuming.cancel()
-                await asyncio.gather(consuming, return_exceptions=True)
+    async def _session(self, client: aiomqtt.Client) -> bool:
+        # Consume before the SUBACK: a broker holding queued packets for our session may send
+        # them first and wait for their acks before it answers the SUBSCRIBE (amqtt does).
+        consuming = asyncio.create_task(self._consume(client))
+        try:
+            await client.subscribe(self.topic, qos=1)
+            self._connections += 1
+            self._subscribed.set()
+            self.backoff.reset()
+            LOG.info("IoT collector: subscribed to %s at %s", self.topic, self.broker.url)
+            await consuming
+        except sqlite3.Error as error:
+            LOG.error("IoT collector: the store could not commit (%s); nothing of the batch was acked, "
+                      "the broker resends it after the reconnection", error)
+        finally:
+            consuming.cancel()
+            await asyncio.gather(consuming, return_exceptions=True)
+        return False
 
     async def _consume(self, client: aiomqtt.Client) -> None:
         paho = client._client

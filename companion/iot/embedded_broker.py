@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import socket
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,12 +40,6 @@ class LoopbackAccess(BaseAuthPlugin):  # type: ignore[misc]  # amqtt ships no ty
 PLUGINS: dict[str, dict[str, Any]] = {f"{__name__}.LoopbackAccess": {}}
 
 
-def free_port(host: str) -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind((host, 0))
-        return int(probe.getsockname()[1])
-
-
 def broker_config(host: str, port: int) -> dict[str, Any]:
     return {
         "listeners": {"default": {"type": "tcp", "bind": f"{host}:{port}", "max_connections": 64}},
@@ -55,10 +48,10 @@ def broker_config(host: str, port: int) -> dict[str, Any]:
 
 
 class EmbeddedBroker:
-    """`async with EmbeddedBroker() as broker:` … `broker.url` … (stopped on the way out)."""
+    """`async with EmbeddedBroker(port) as broker:` … `broker.url` … (stopped on the way out)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int | None = None) -> None:
-        self.address = BrokerAddress(host, port if port is not None else free_port(host))
+    def __init__(self, port: int, host: str = "127.0.0.1") -> None:
+        self.address = BrokerAddress(host, port)
         self._broker: Broker | None = None
 
     @property

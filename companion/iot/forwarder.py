@@ -18,9 +18,9 @@ import time
 
 import aiomqtt
 
-from companion.iot.broker import Backoff, BrokerAddress, RunningTask, make_client, settle
+from companion.iot.broker import Backoff, BrokerAddress, RunningTask, make_client, reconnecting
 from companion.iot.packet_store import PacketStore, StoredPacket
-from companion.report.reporter import uav_topic
+from companion.iot.topics import uav_topic
 
 DATA_SCHEMA = "fast-or-slow/uav-data/1"
 LOG = logging.getLogger(__name__)
@@ -71,24 +71,24 @@ class Forwarder:
 
     async def run(self) -> None:
         """Forward until cancelled, reconnecting with backoff while the ground broker is away."""
-        while True:
-            client = make_client(self.ground, identifier=self.client_id, persistent_session=False)
-            try:
-                # A batch is `batch` publishes in flight at once, by design: no warning for it.
-                client.pending_calls_threshold = self.batch + 10
-                async with client:
-                    self._connected = True
-                    self.connections += 1
-                    self.backoff.reset()
-                    await self._forward(client)
-            except aiomqtt.MqttError as error:
-                LOG.warning("forwarder: ground broker %s: %s", self.ground.url, error)
-            except Exception:
-                LOG.exception("forwarder: connection dropped after an unexpected error")
-            finally:
-                self._connected = False
-                settle(client)
-            await asyncio.sleep(self.backoff.delay())
+        await reconnecting("forwarder", self.ground, self.backoff, self._new_client, self._session,
+                           log=LOG, on_drop=self._dropped)
+
+    def _new_client(self) -> aiomqtt.Client:
+        client = make_client(self.ground, identifier=self.client_id, persistent_session=False)
+        # A batch is `batch` publishes in flight at once, by design: no warning for it.
+        client.pending_calls_threshold = self.batch + 10
+        return client
+
+    async def _session(self, client: aiomqtt.Client) -> bool:
+        self._connected = True
+        self.connections += 1
+        self.backoff.reset()
+        await self._forward(client)
+        return False
+
+    def _dropped(self) -> None:
+        self._connected = False
 
     async def _forward(self, client: aiomqtt.Client) -> None:
         while True:

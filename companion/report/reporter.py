@@ -23,7 +23,6 @@ import contextlib
 import json
 import logging
 import math
-import re
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -31,25 +30,13 @@ from typing import Any
 
 import aiomqtt
 
-from companion.iot.broker import Backoff, BrokerAddress, make_client, settle, until_disconnected
+from companion.iot.broker import Backoff, BrokerAddress, make_client, reconnecting, until_disconnected
+from companion.iot.topics import check_uav_id, uav_topic
 
 STATUS_SCHEMA = "fast-or-slow/uav-status/1"
 SLOT_SCHEMA = "fast-or-slow/uav-slot/1"
 EVENT_SCHEMA = "fast-or-slow/uav-event/1"
-UAV_ID_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
 LOG = logging.getLogger(__name__)
-
-
-def check_uav_id(uav_id: str) -> str:
-    """The id as given, or ValueError: it is one MQTT topic level, lowercase, no wildcards."""
-    if not UAV_ID_PATTERN.fullmatch(uav_id):
-        raise ValueError(f"uav id {uav_id!r}: use lowercase letters, digits, '-' and '_' "
-                         "(it becomes the topic level fastorslow/uav/<uav_id>/)")
-    return uav_id
-
-
-def uav_topic(uav_id: str, leaf: str) -> str:
-    return f"fastorslow/uav/{check_uav_id(uav_id)}/{leaf}"
 
 
 def encode(document: Mapping[str, Any]) -> bytes:
@@ -170,28 +157,26 @@ class Reporter:
 
     async def _run(self) -> None:
         assert self.broker is not None
-        while True:
-            will = aiomqtt.Will(self.status_topic, self._status("offline"), qos=1, retain=True)
-            client = make_client(self.broker, identifier=self.client_id, persistent_session=False,
-                                 will=will, keepalive=self.keepalive)
-            try:
-                async with client:
-                    await client.publish(self.status_topic, self._status("online"), qos=1, retain=True)
-                    self._connected = True
-                    self.connections += 1
-                    self.backoff.reset()
-                    if await self._send(client):
-                        return
-            except aiomqtt.MqttError as error:
-                LOG.warning("reporter: broker %s: %s", self.broker.url, error)
-            except Exception:
-                LOG.exception("reporter: connection dropped after an unexpected error")
-            finally:
-                self._connected = False
-                settle(client)
-            if self._closing:
-                return  # nobody to say offline to; the Last Will has said it, if we were ever online
-            await asyncio.sleep(self.backoff.delay())
+        # Once closing, a dropped link is not retried: nobody to say offline to; the Last Will has
+        # said it, if we were ever online.
+        await reconnecting("reporter", self.broker, self.backoff, self._new_client, self._session,
+                           log=LOG, on_drop=self._dropped, give_up=lambda: self._closing)
+
+    def _new_client(self) -> aiomqtt.Client:
+        assert self.broker is not None
+        will = aiomqtt.Will(self.status_topic, self._status("offline"), qos=1, retain=True)
+        return make_client(self.broker, identifier=self.client_id, persistent_session=False,
+                           will=will, keepalive=self.keepalive)
+
+    async def _session(self, client: aiomqtt.Client) -> bool:
+        await client.publish(self.status_topic, self._status("online"), qos=1, retain=True)
+        self._connected = True
+        self.connections += 1
+        self.backoff.reset()
+        return await self._send(client)
+
+    def _dropped(self) -> None:
+        self._connected = False
 
     async def _send(self, client: aiomqtt.Client) -> bool:
         """Publish whatever is queued, forever; True once offline has been said after `offline()`."""

@@ -7,6 +7,7 @@ MAVSDK 4.
 
 from __future__ import annotations
 
+import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from enum import Enum
@@ -31,6 +32,16 @@ class FlightMode(Enum):
 
 
 @dataclass(frozen=True)
+class Setpoint:
+    """One velocity setpoint in the LOCAL_NED frame, yaw in degrees from north."""
+
+    north_mps: float
+    east_mps: float
+    down_mps: float
+    yaw_deg: float
+
+
+@dataclass(frozen=True)
 class Telemetry:
     """One snapshot of what the autopilot says about itself.
 
@@ -46,7 +57,8 @@ class Telemetry:
     velocity_east_mps: float
     velocity_down_mps: float
     battery_fraction: float | None
-    """Remaining charge in [0, 1]; None when the autopilot does not know."""
+    """Remaining charge in [0, 1] as last reported (at `battery_time_s`); None when the autopilot does
+    not know. `companion.flight.state_mapping.battery_at` carries it to another time."""
     battery_resolution: float
     """How coarse `battery_fraction` is (0.01 for an integer percent)."""
     flight_mode: FlightMode
@@ -56,6 +68,8 @@ class Telemetry:
     """time.monotonic() when the newest part of this snapshot arrived (for staleness checks)."""
     battery_drain_per_s: float = 0.0
     """Battery fraction drawn per autopilot second at the reported current (0 when unknown)."""
+    battery_time_s: float = math.nan
+    """The autopilot time the battery reading stands for (NaN: the snapshot's own time)."""
 
 
 class VehicleError(RuntimeError):
@@ -83,16 +97,12 @@ class Vehicle(Protocol):
         """Hand the vehicle to the autopilot's HOLD (loiter) mode; leaves OFFBOARD if in it."""
         ...
 
-    async def start_offboard(
-        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
-    ) -> None:
+    async def start_offboard(self, first: Setpoint) -> None:
         """Set a first velocity setpoint, then switch to OFFBOARD."""
         ...
 
-    async def set_velocity_ned(
-        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
-    ) -> None:
-        """Send one velocity setpoint (LOCAL_NED frame, yaw in degrees from north)."""
+    async def set_velocity_ned(self, setpoint: Setpoint) -> None:
+        """Send one velocity setpoint."""
         ...
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:

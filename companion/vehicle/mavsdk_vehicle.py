@@ -26,7 +26,8 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode as MavsdkFlightMode
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from companion.vehicle.interface import FlightMode, Telemetry, VehicleError
+from companion.vehicle.clock import AutopilotClock
+from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, VehicleError
 
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
@@ -77,8 +78,7 @@ class MavsdkVehicle:
         self._pos: tuple[float, float, float, float, float, float] = (math.nan,) * 6
         self._time_s = math.nan
         self._time_wall_s = math.nan  # monotonic time the newest position arrived
-        self._first_time: tuple[float, float] | None = None  # (autopilot s, wall s) of the first
-        self._clock_rate = 1.0  # autopilot seconds per wall second (the mock's speedup)
+        self.clock = AutopilotClock()  # stamps what comes without a time of its own (BATTERY_STATUS)
         self._battery: tuple[float | None, float] = (None, 0.01)
         self._battery_read_s = math.nan  # autopilot time of the last battery reading
         self._drain_per_s = 0.0  # fraction per autopilot second, from the reported current
@@ -134,23 +134,11 @@ class MavsdkVehicle:
                 self._time_s = float(f["time_boot_ms"]) / 1000.0
                 self._time_wall_s = time.monotonic()
                 self._pos = tuple(float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz"))  # type: ignore[assignment]
-                self._measure_clock_rate()
+                self.clock.observe(self._time_s, self._time_wall_s)
             except (ValueError, KeyError, TypeError):
                 log.warning("malformed LOCAL_POSITION_NED %r", message.fields_json)
                 continue
             self._publish()
-
-    def _measure_clock_rate(self) -> None:
-        if self._first_time is None or self._time_s < self._first_time[0]:
-            self._first_time = (self._time_s, self._time_wall_s)
-            return
-        span = self._time_wall_s - self._first_time[1]
-        if span > 0.5:
-            self._clock_rate = max((self._time_s - self._first_time[0]) / span, 1e-3)
-
-    def _autopilot_now(self) -> float:
-        """The autopilot's time now, from the newest position's stamp (BATTERY_STATUS has none)."""
-        return self._time_s + (time.monotonic() - self._time_wall_s) * self._clock_rate
 
     def _on_battery(self, battery: Any) -> None:
         consumed_ah = float(battery.capacity_consumed_ah)
@@ -158,7 +146,7 @@ class MavsdkVehicle:
         current_a = float(battery.current_battery_a)
         # Stamped on arrival, not with the newest position's time: the battery and the position of
         # one autopilot tick may arrive in either order, and a tick's drain is a tenth of a unit.
-        self._battery_read_s = self._autopilot_now()
+        self._battery_read_s = self.clock.now() if self.clock.started else math.nan
         self._drain_per_s = 0.0
         if self._capacity_mah and math.isfinite(current_a) and current_a > 0:
             self._drain_per_s = current_a / (self._capacity_mah / 1000.0 * 3600.0)
@@ -185,12 +173,6 @@ class MavsdkVehicle:
     def _publish(self) -> None:
         n, e, d, vn, ve, vd = self._pos
         fraction, resolution = self._battery
-        age = self._time_s - self._battery_read_s
-        if fraction is not None and math.isfinite(age) and -1.0 < age < 1.0:
-            # Count the charge drawn since the reading, at the current it reported. The resolution
-            # stays the reading's own: widening it by the count's doubt lets the model's prediction
-            # (state_mapping) win where it has drifted from the battery, which measured worse.
-            fraction -= self._drain_per_s * age
         snapshot = Telemetry(
             autopilot_time_s=self._time_s,
             north_m=n, east_m=e, down_m=d,
@@ -198,6 +180,7 @@ class MavsdkVehicle:
             battery_fraction=fraction, battery_resolution=resolution,
             flight_mode=self._mode, armed=self._armed, in_air=self._in_air,
             received_wall_s=time.monotonic(), battery_drain_per_s=self._drain_per_s,
+            battery_time_s=self._battery_read_s,
         )
         if self._latest is not None and self._latest.flight_mode != snapshot.flight_mode:
             log.info("flight mode %s -> %s", self._latest.flight_mode.value, snapshot.flight_mode.value)
@@ -247,21 +230,18 @@ class MavsdkVehicle:
     async def hold(self) -> None:
         await self._command("hold", self._action.hold())
 
-    async def start_offboard(
-        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
-    ) -> None:
+    async def start_offboard(self, first: Setpoint) -> None:
         # PX4 (and MAVSDK) refuse OFFBOARD unless a setpoint is already streaming.
-        await self.set_velocity_ned(north_mps, east_mps, down_mps, yaw_deg)
+        await self.set_velocity_ned(first)
         await self._command("offboard start", self._offboard.start())
 
-    async def set_velocity_ned(
-        self, north_mps: float, east_mps: float, down_mps: float, yaw_deg: float
-    ) -> None:
+    async def set_velocity_ned(self, setpoint: Setpoint) -> None:
         # The binding's call only queues a MAVLink message (no wait for an answer), so it is made here,
         # on the loop, rather than through the asyncio wrapper's executor: a thread hop per setpoint
         # costs CPU at 25-250 Hz and lets a busy pool delay the stream.
         try:
-            self._offboard._plugin.set_velocity_ned(VelocityNedYaw(north_mps, east_mps, down_mps, yaw_deg))
+            self._offboard._plugin.set_velocity_ned(VelocityNedYaw(
+                setpoint.north_mps, setpoint.east_mps, setpoint.down_mps, setpoint.yaw_deg))
         except Exception as exc:
             raise VehicleError(f"velocity setpoint failed: {exc}") from exc
 

@@ -26,10 +26,12 @@ class Projection:
 class RouteGeometry:
     """The closed polyline through the scenario's corner points, flown in the order given."""
 
-    def __init__(self, corners: tuple[tuple[float, float], ...]) -> None:
+    def __init__(self, corners: tuple[tuple[float, float], ...], location_step_m: float = math.nan) -> None:
         if len(corners) < 2:
             raise ValueError("a route needs at least 2 corner points")
         self.corners = corners
+        self.location_step_m = location_step_m
+        """δ, the length of one location (NaN for a route drawn without a scenario)."""
         self._legs: list[tuple[float, float, float, float, float]] = []  # n0, e0, dn, de, length
         self._starts: list[float] = []
         s = 0.0
@@ -43,7 +45,15 @@ class RouteGeometry:
 
     @classmethod
     def of(cls, scenario: Scenario) -> RouteGeometry:
-        return cls(scenario.flight.route_ned)
+        return cls(scenario.flight.route_ned, scenario.route.location_step_m)
+
+    def location_centre_along_m(self, global_location: int) -> float:
+        """Along-track distance of the centre of location g: (g + ½)·δ."""
+        return (global_location + 0.5) * self.location_step_m
+
+    def location_centre(self, global_location: int) -> tuple[float, float]:
+        """(north, east) of the centre of location g, where the model's slots start and end."""
+        return self.point_at(self.location_centre_along_m(global_location))
 
     def _leg_at(self, along_m: float) -> tuple[int, float]:
         s = along_m % self.length_m

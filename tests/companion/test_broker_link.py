@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from companion.iot.broker import Backoff, BrokerAddress, BrokerUrlError
-from companion.report.reporter import check_uav_id
+from companion.iot.topics import check_uav_id
 
 
 @pytest.mark.parametrize(("url", "address"), [

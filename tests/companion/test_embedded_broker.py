@@ -15,6 +15,7 @@ from companion.iot.broker import Backoff
 from companion.iot.collector import IotCollector
 from companion.iot.embedded_broker import EmbeddedBroker
 from companion.iot.packet_store import PacketStore
+from companion.ports import free_port
 from companion.report.reporter import Reporter
 from sitl_mock.iot import Packet
 from sitl_mock.iot_publisher import BrokerAddress as MockBrokerAddress
@@ -26,7 +27,7 @@ V311 = aiomqtt.ProtocolVersion.V311
 async def test_starts_without_the_entry_point_deprecation_and_delivers_qos1() -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        broker = EmbeddedBroker()
+        broker = EmbeddedBroker(free_port("tcp"))
         await broker.start()
     try:
         assert not [w for w in caught if "EntryPoints is deprecated" in str(w.message)]
@@ -51,7 +52,7 @@ async def test_starts_without_the_entry_point_deprecation_and_delivers_qos1() ->
 
 
 async def test_the_mock_publisher_to_the_collector_through_the_embedded_broker(tmp_path: Path) -> None:
-    async with EmbeddedBroker() as broker:
+    async with EmbeddedBroker(free_port("tcp")) as broker:
         with PacketStore(tmp_path / "packets.sqlite") as store:
             collector = IotCollector(store, broker.url, client_id="embedded-collector")
             collector.start()
@@ -73,7 +74,7 @@ async def test_the_mock_publisher_to_the_collector_through_the_embedded_broker(t
 
 
 async def test_persistent_session_queues_for_an_absent_collector(tmp_path: Path) -> None:
-    async with EmbeddedBroker() as broker:
+    async with EmbeddedBroker(free_port("tcp")) as broker:
         with PacketStore(tmp_path / "packets.sqlite") as store:
             collector = IotCollector(store, broker.url, client_id="embedded-away", backoff=Backoff(0.05, 0.3))
             collector.start()
@@ -86,7 +87,7 @@ async def test_persistent_session_queues_for_an_absent_collector(tmp_path: Path)
 
 
 async def test_reporter_status_through_the_embedded_broker() -> None:
-    async with EmbeddedBroker() as broker:
+    async with EmbeddedBroker(free_port("tcp")) as broker:
         reporter = Reporter(broker.url, uav_id="demo")
         reporter.online()
         assert await wait_for(lambda: reporter.connected, 5)
@@ -113,7 +114,7 @@ async def test_last_will_through_the_embedded_broker() -> None:
         "    await asyncio.sleep(60)\n"
         "asyncio.run(main())\n"
     )
-    async with EmbeddedBroker() as broker:
+    async with EmbeddedBroker(free_port("tcp")) as broker:
         child = await asyncio.create_subprocess_exec(sys.executable, "-c", script, broker.url,
                                                      stdout=asyncio.subprocess.PIPE)
         try:

@@ -10,11 +10,10 @@ import asyncio
 import time
 from collections.abc import AsyncIterator
 
-from companion.flight.guidance import Setpoint
 from companion.flight.safety import Authority
 from companion.flight.setpoint_stream import SetpointStream
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import FlightMode, Telemetry
+from companion.vehicle.interface import FlightMode, Setpoint, Telemetry
 
 
 class RecordingVehicle:
@@ -23,8 +22,7 @@ class RecordingVehicle:
         self.snapshot = Telemetry(0.0, 0.0, 0.0, -10.0, 0.0, 0.0, 0.0, 1.0, 2e-4, FlightMode.OFFBOARD,
                                   True, True, time.monotonic())
 
-    async def set_velocity_ned(self, north_mps: float, east_mps: float, down_mps: float,
-                               yaw_deg: float) -> None:
+    async def set_velocity_ned(self, setpoint: Setpoint) -> None:
         self.sent.append(time.monotonic())
 
     def latest(self) -> Telemetry:
@@ -34,13 +32,22 @@ class RecordingVehicle:
         raise NotImplementedError
 
 
+class Still:
+    """A steering that always says the same, or nothing (`setpoint = None`)."""
+
+    def __init__(self, setpoint: Setpoint | None) -> None:
+        self.fixed = setpoint
+
+    def setpoint(self, t: Telemetry) -> Setpoint | None:
+        return self.fixed
+
+
 async def test_streams_at_25_hz_of_autopilot_time_and_stops_when_released() -> None:
     vehicle = RecordingVehicle()
-    clock = AutopilotClock(time_scale=4.0)  # the autopilot runs 4× the wall clock: 100 Hz of wall time
+    clock = AutopilotClock(speedup=4.0)  # the autopilot runs 4× the wall clock: 100 Hz of wall time
     clock.observe(0.0, time.monotonic())
     authority = Authority()
-    stream = SetpointStream(vehicle, clock, authority)  # type: ignore[arg-type]
-    stream.steer = lambda t: Setpoint(1.0, 0.0, 0.0, 0.0)
+    stream = SetpointStream(vehicle, clock, authority, Still(Setpoint(1.0, 0.0, 0.0, 0.0)))  # type: ignore[arg-type]
     stream.start()
     await asyncio.sleep(1.0)
     figures = stream.figures()
@@ -60,15 +67,15 @@ async def test_streams_at_25_hz_of_autopilot_time_and_stops_when_released() -> N
 
 async def test_a_pause_chosen_by_the_flight_is_not_a_gap() -> None:
     vehicle = RecordingVehicle()
-    clock = AutopilotClock(time_scale=1.0)
+    clock = AutopilotClock(speedup=1.0)
     clock.observe(0.0, time.monotonic())
-    stream = SetpointStream(vehicle, clock, Authority())  # type: ignore[arg-type]
-    stream.steer = lambda t: Setpoint(0.0, 0.0, 0.0, 0.0)
+    steering = Still(Setpoint(0.0, 0.0, 0.0, 0.0))
+    stream = SetpointStream(vehicle, clock, Authority(), steering)  # type: ignore[arg-type]
     stream.start()
     await asyncio.sleep(0.3)
-    stream.steer = None  # landed: nothing to stream
+    steering.fixed = None  # landed: nothing to stream
     await asyncio.sleep(0.5)
-    stream.steer = lambda t: Setpoint(0.0, 0.0, 0.0, 0.0)
+    steering.fixed = Setpoint(0.0, 0.0, 0.0, 0.0)
     await asyncio.sleep(0.3)
     await stream.stop()
     assert stream.figures().max_gap_ms < 60

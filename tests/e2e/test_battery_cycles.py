@@ -10,10 +10,11 @@ from typing import Any
 
 import pytest
 from companion_process import CompanionProcess
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
 from mqtt_listener import MqttListener
 
+from companion.ports import free_port
 from policies.world.route import RouteGeometry, global_location
 from policies.world.scenario import load
 
@@ -32,7 +33,7 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     mosquitto: MosquittoBroker, tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     ground = MqttListener(mosquitto.url, "fastorslow/uav/cycles/#")
     companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url,
                                   extra=["--charges", "2", "--uav-id", "cycles"])
@@ -65,7 +66,7 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
         assert truth[left["slot"]]["energy_units"] == 0
         if i == depleted[-1]:
             # The flight ended on coming back: over the centre of the location it left, at altitude.
-            centre = RouteGeometry.of(tiny).point_at((left["global_location"] + 0.5) * 5.0)
+            centre = RouteGeometry.of(tiny).location_centre(left["global_location"])
             assert math.dist(centre, (at_end["north"], at_end["east"])) < 1.5
             assert abs(-at_end["down"] - tiny.flight.altitude_m) < 1.5
             assert at_end["mode"] == "HOLD"
@@ -103,7 +104,7 @@ def test_taking_over_a_vehicle_already_flying(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     tiny_policy: Path,
 ) -> None:
-    first_port, second_port = free_udp_port(), free_udp_port()
+    first_port, second_port = free_port(), free_port()
     first = companion_factory(first_port, tiny_policy, extra=["--slots", "2"])
     links = [f"udpout://127.0.0.1:{first_port}", f"udpout://127.0.0.1:{second_port}"]
     mock = mock_autopilot_factory(connect=links, scenario="tiny", speedup=SPEEDUP, seed=7)
@@ -121,7 +122,7 @@ def test_taking_over_a_vehicle_already_flying(
     here = mock.status()
     second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "3"])
     assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
-    assert len(second.route_slots()) == 3
+    assert len(second.route_slots()) == 3, [(r["slot"], r["kind"], r["energy"]) for r in second.slots()]
     tiny = load("tiny")
     nearest = global_location(tiny, RouteGeometry.of(tiny).project(here["north"], here["east"]).along_m)
     assert second.route_slots()[0]["global_location"] == nearest

@@ -11,8 +11,10 @@ from pathlib import Path
 
 import pytest
 from companion_process import CompanionProcess, wait_until
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
+
+from companion.ports import free_port
 
 pytestmark = pytest.mark.e2e
 
@@ -25,7 +27,7 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
 ) -> None:
     broker = mosquitto_factory(persistence=True)  # keeps the companion's session across a restart
     ground = mosquitto_factory()  # where the companion forwards what it stored
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy, mqtt=broker.url,
                                   extra=["--keep-collecting", "--ground-mqtt", ground.url])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
@@ -80,7 +82,7 @@ def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy)
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=6)
@@ -102,7 +104,7 @@ def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy, extra=["--slots", "9"])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=9)
@@ -124,7 +126,7 @@ def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy)
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=11)

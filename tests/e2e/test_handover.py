@@ -9,8 +9,10 @@ from typing import Any
 
 import pytest
 from companion_process import CompanionProcess, wait_until
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
+
+from companion.ports import free_port
 
 pytestmark = pytest.mark.e2e
 
@@ -21,7 +23,7 @@ def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy)
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=4)
@@ -51,7 +53,7 @@ def test_after_a_takeover_no_setpoint_reaches_the_vehicle_though_the_companion_l
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     mosquitto: MosquittoBroker, tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--keep-collecting"])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=10, mqtt=mosquitto.url)
@@ -80,7 +82,7 @@ def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     mosquitto: MosquittoBroker, tiny_policy: Path,
 ) -> None:
-    port = free_udp_port()
+    port = free_port()
     companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--uav-id", "sig1"])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=8)

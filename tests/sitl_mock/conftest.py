@@ -10,8 +10,10 @@ from typing import Any
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mock_clients import GroundStation, MavsdkSide, destroy_mavsdk
+
+from companion.ports import free_port
 
 
 @pytest.fixture
@@ -20,7 +22,7 @@ async def mavsdk_mock(mock_autopilot_factory: Callable[..., MockAutopilot],
     """MAVSDK listening on a free port and a mock sending to it (args from `@pytest.mark.mock(...)`)."""
     marker = request.node.get_closest_marker("mock")
     kwargs: dict[str, Any] = dict(marker.kwargs) if marker else {}
-    port = free_udp_port()
+    port = free_port()
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     mavsdk = Mavsdk(config)
     try:
@@ -35,7 +37,7 @@ async def mavsdk_mock(mock_autopilot_factory: Callable[..., MockAutopilot],
 
 @pytest.fixture
 def ground_station() -> Iterator[GroundStation]:
-    gcs = GroundStation(free_udp_port())
+    gcs = GroundStation(free_port())
     yield gcs
     gcs.close()
 

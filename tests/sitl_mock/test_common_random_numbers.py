@@ -16,11 +16,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import pytest
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mock_clients import GroundStation
 from pymavlink import mavutil
 from test_ground_station import AUTO, HOLD, OFFBOARD, start_mock, take_off
 
+from companion.ports import free_port
 from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # two real flights: ~10 s of wall time
@@ -64,7 +65,7 @@ def hover_over_route(gcs: GroundStation, mock: MockAutopilot, slots: int, after_
 
 
 def fly(factory: Callable[..., MockAutopilot], slots_before_charging: int) -> Flight:
-    gcs = GroundStation(free_udp_port())
+    gcs = GroundStation(free_port())
     try:
         mock = start_mock(factory, gcs, speedup=5.0, seed=5)
         gcs.conn.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", ALTITUDE_M, M.MAV_PARAM_TYPE_REAL32)

@@ -10,12 +10,13 @@ from typing import Any
 
 import paho.mqtt.client as paho
 import pytest
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mock_clients import GroundStation
 from mqtt_broker import MosquittoBroker
 from pymavlink import mavutil
 from test_ground_station import OFFBOARD, start_mock, take_off
 
+from companion.ports import free_port
 from policies.world.scenario import load
 
 pytestmark = pytest.mark.slow  # real processes and a flight: seconds each
@@ -107,7 +108,7 @@ def test_packets_arrive_at_the_scenario_rate(
 
 def test_a_broker_that_is_down_does_not_stop_the_mock(
         mock_autopilot_factory: Callable[..., MockAutopilot], ground_station: GroundStation) -> None:
-    nobody = f"mqtt://127.0.0.1:{free_udp_port()}"
+    nobody = f"mqtt://127.0.0.1:{free_port('tcp')}"
     mock = start_mock(mock_autopilot_factory, ground_station, scenario="paper", mqtt=nobody, speedup=8.0)
     fly_to_dense_cell_and_hover(ground_station, hover_wall_s=2.0)
     status = mock.status()

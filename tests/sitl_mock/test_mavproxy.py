@@ -19,8 +19,9 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 
+from companion.ports import free_port
 from sitl_mock.params import px4_parameters
 
 pytestmark = pytest.mark.slow  # two real processes: seconds
@@ -78,7 +79,7 @@ class MavProxy:
 @pytest.fixture
 def mavproxy_and_mock(mock_autopilot_factory: Callable[..., MockAutopilot],
                       tmp_path: Path) -> Iterator[tuple[MavProxy, MockAutopilot]]:
-    port = free_udp_port()
+    port = free_port()
     proxy = MavProxy(port, tmp_path)
     try:
         mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="paper", speedup=4.0,

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from mock_autopilot import free_udp_port
+from companion.ports import free_port
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -46,7 +46,7 @@ def test_bad_arguments_give_one_clear_error() -> None:
 
 
 def test_udpin_link_answers_whoever_speaks(mock_autopilot_factory) -> None:  # type: ignore[no-untyped-def]
-    port = free_udp_port()
+    port = free_port()
     mock_autopilot_factory(connect=f"udpin://127.0.0.1:{port}", scenario="tiny")
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, dialect="common")
     try:

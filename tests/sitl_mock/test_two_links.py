@@ -12,10 +12,11 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mock_clients import GroundStation, destroy_mavsdk, wait_flight_mode
 from pymavlink import mavutil
 
+from companion.ports import free_port
 from policies.world.route import RouteGeometry, battery_fraction_per_unit
 from policies.world.scenario import load
 
@@ -28,7 +29,7 @@ SPEEDUP = 4.0
 async def test_ground_station_takes_over_from_the_companion(
         mock_autopilot_factory, ground_station: GroundStation) -> None:  # type: ignore[no-untyped-def]
     gcs_port = ground_station.conn.port.getsockname()[1]
-    companion_port = free_udp_port()
+    companion_port = free_port()
     mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         await mavsdk.add_any_connection(f"udpin://0.0.0.0:{companion_port}")

@@ -1,0 +1,76 @@
+"""The charge loop: from the depleted slot to the slot at which the route resumes.
+
+`companion.flight.return_to_charge.ReturnToCharge` decides (a pure state machine); this loop shows it
+the vehicle every `RTC_TICK_S`, carries out its instructions through `Manoeuvres` and the steering,
+reports its phases, and records the slots spent away.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+from companion.flight.manoeuvres import Manoeuvres
+from companion.flight.record import FlightLog, SlotRecord
+from companion.flight.return_to_charge import Do, Observation, ReturnToCharge, RoutePoint
+from companion.flight.state_mapping import FlightState, StateMapper, battery_at
+from companion.flight.steering import ToPoint
+from companion.vehicle.interface import Telemetry
+from policies.world.route import energy_units
+from policies.world.scenario import Scenario
+
+RTC_TICK_S = 0.02
+"""Wall seconds between two looks at the vehicle during return-to-charge."""
+
+
+def observe(scenario: Scenario, t: Telemetry) -> Observation:
+    fraction = battery_at(t, t.autopilot_time_s)
+    full = fraction is not None and math.isfinite(fraction) and energy_units(scenario, fraction) >= scenario.E
+    speed = math.hypot(t.velocity_north_mps, t.velocity_east_mps)
+    return Observation(t.north_m, t.east_m, t.down_m, speed, t.in_air, full)
+
+
+async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeuvres: Manoeuvres,
+                     flight_log: FlightLog, mapper: StateMapper) -> int:
+    """Fly the charge from the depleted slot k; returns the slot at which the route resumes."""
+    s, steering, clock = manoeuvres.scenario, manoeuvres.steering, manoeuvres.clock
+    slot_s = s.uav.slot_s
+    flight_log.record(SlotRecord(k, k * slot_s, "depleted", state.global_location, state.cell, state.location,
+                                 0, None, round(state.along_m, 3), round(state.cross_m, 3), faults))
+    centre = steering.to_location_centre(state.global_location)
+    left_at = RoutePoint(state.global_location, steering.route.location_centre_along_m(state.global_location),
+                         centre.north_m, centre.east_m)
+    rtc = ReturnToCharge(s, left_at)
+    offboard = True
+    while True:
+        t = manoeuvres.latest()
+        instruction = rtc.step(observe(s, t))
+        for event in rtc.take_events():
+            manoeuvres.reporting.event("return_to_charge", {"phase": event.phase.value, "slot": k,
+                                                            "autopilot_time_s": round(clock.now(), 3),
+                                                            **event.details})
+        if instruction.do is Do.FLY_TO:
+            course = ToPoint(instruction.target_north_m, instruction.target_east_m,
+                             instruction.target_altitude_m)
+            if offboard:
+                steering.steer(course)
+            else:
+                await manoeuvres.start_offboard(course)
+                offboard = True
+        elif instruction.do is Do.LAND:
+            await manoeuvres.land()
+            offboard = False
+        elif instruction.do is Do.TAKE_OFF:
+            await manoeuvres.take_off_again(t)
+        elif instruction.do is Do.RESUME:
+            break
+        await asyncio.sleep(RTC_TICK_S)
+    resume = math.ceil(clock.now() / slot_s)
+    for away in range(k + 1, resume):
+        flight_log.record(SlotRecord(away, away * slot_s, "away"))
+    flight_log.result.charges += 1
+    flight_log.result.away_slots.append(resume - k)
+    mapper.expect_energy(None)
+    # Hover at the point left until the slot starts.
+    steering.steer(centre)
+    return resume
