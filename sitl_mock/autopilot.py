@@ -275,6 +275,11 @@ class Autopilot:
             to = fault.args.get("to")
             self.battery.set_fraction(to if to is not None else before + fault.args["by"])
             details.update(before=round(before, 6), after=round(self.battery.fraction, 6))
+        elif kind == "battery_misreport":
+            f.battery_reported = min(max(fault.arg("to"), 0.0), 1.0)
+            f.battery_misreport_until = now + fault.arg("duration_s")
+        elif kind == "refuse_offboard":
+            self.controller.offboard_refusals = int(fault.arg("times"))
         elif kind == "pilot_takeover":
             self.controller.set_mode(FlightMode.POSCTL, now, "pilot")
         elif kind == "iot_stop":

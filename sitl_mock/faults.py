@@ -7,6 +7,11 @@ Every fault is a `Fault(kind, at_s, args)`; times and durations are world second
   jump by the offset; the true position does not move.
 - `battery_unknown` (`duration_s`, default 10): the battery reports -1 % and unknown readings.
 - `battery_jump` (`to`, a fraction, or `by`, a signed change of fraction): the true charge jumps.
+- `battery_misreport` (`to`, a fraction; `duration_s`, default forever): the battery monitor reports
+  `to` (percent and mAh consumed) while the true charge goes on draining (a bad sensor, a bad
+  calibration).
+- `refuse_offboard` (`times`, default 1): the next `times` requests for OFFBOARD are refused
+  (TEMPORARILY_REJECTED), as PX4 refuses one that comes before it counts the stream as alive.
 - `pilot_takeover`: a pilot switches the vehicle to POSCTL (holds position, sticks centred).
 - `iot_stop` (`duration_s`, default forever): the IoT nodes stop sending.
 """
@@ -22,6 +27,8 @@ KINDS: dict[str, dict[str, float]] = {
     "gps_glitch": {"north_m": 30.0, "east_m": 0.0, "duration_s": 10.0},
     "battery_unknown": {"duration_s": 10.0},
     "battery_jump": {"to": math.nan, "by": math.nan},
+    "battery_misreport": {"to": 1.0, "duration_s": math.inf},
+    "refuse_offboard": {"times": 1.0},
     "pilot_takeover": {},
     "iot_stop": {"duration_s": math.inf},
 }
@@ -105,6 +112,9 @@ class FaultEffects:
     gps_until: float = -math.inf
     battery_unknown_until: float = -math.inf
     iot_stopped_until: float = -math.inf
+    battery_reported: float | None = None
+    battery_misreport_until: float = -math.inf
+    offboard_refusals: int = 0
 
     def link_down(self, now: float) -> bool:
         return now < self.link_down_until
@@ -117,6 +127,10 @@ class FaultEffects:
 
     def iot_stopped(self, now: float) -> bool:
         return now < self.iot_stopped_until
+
+    def misreported_battery(self, now: float) -> float | None:
+        """The fraction the battery monitor reports instead of the truth, if it lies now."""
+        return self.battery_reported if now < self.battery_misreport_until else None
 
 
 class FaultSchedule:

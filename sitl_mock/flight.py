@@ -101,6 +101,8 @@ class FlightController:
         # UserModeIntention's _nav_state_after_disarming (AUTO_LOITER at boot).
         self.mode_after_disarm = FlightMode.HOLD
         self.terminated = False
+        self.offboard_refusals = 0  # the refuse_offboard fault
+        self.stream_since = -math.inf  # when the current unbroken setpoint stream began
         self.battery_warning = 0  # index into BATTERY_WARNINGS: none, low, critical, emergency
         self.armed = False
         self.setpoint: Setpoint | None = None
@@ -184,6 +186,9 @@ class FlightController:
         # Always allowed while disarmed; armed, the mode must be able to run (OFFBOARD needs a stream).
         if self.armed and mode is FlightMode.OFFBOARD and not self.setpoint_fresh(now):
             raise CommandRefusedError("Switching to OFFBOARD denied: no setpoint stream")
+        if mode is FlightMode.OFFBOARD and self.offboard_refusals > 0:
+            self.offboard_refusals -= 1
+            raise CommandRefusedError("Switching to OFFBOARD denied (refuse_offboard fault)")
         if not mode.prevents_arming:
             self.mode_after_disarm = mode
         if mode is self.mode:
@@ -208,11 +213,15 @@ class FlightController:
         elif mode is FlightMode.TERMINATION:
             self.terminated = True
         if mode is not previous:  # a repeated command (e.g. a retried takeoff) only renews the target
-            self.on_event("mode", f"Mode {previous.label} -> {mode.label} ({source})",
-                          {"from": previous.label, "to": mode.label, "source": source})
+            fields: dict[str, Any] = {"from": previous.label, "to": mode.label, "source": source}
+            if mode is FlightMode.OFFBOARD:  # how long the stream had run when OFFBOARD began
+                fields["stream_s"] = round(now - self.stream_since, 3) if self.setpoint_fresh(now) else None
+            self.on_event("mode", f"Mode {previous.label} -> {mode.label} ({source})", fields)
 
     # ------------------------------------------------------------------ offboard setpoints
     def offer_setpoint(self, setpoint: Setpoint, now: float) -> None:
+        if not self.setpoint_fresh(now):
+            self.stream_since = now
         self.setpoint = setpoint
         self.setpoint_time = now
         self.setpoints_received += 1

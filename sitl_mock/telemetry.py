@@ -127,7 +127,13 @@ def _battery_fields(v: Vehicle) -> tuple[int, int, int]:
     if not v.battery_known():
         return UINT16_MAX, -1, -1
     # The scenario's batteries last minutes, so currents can exceed int16 centiamperes: clip.
-    return int(b.voltage_v * 1000), min(int(b.current_a * 100), INT16_MAX), b.remaining_percent
+    return int(b.voltage_v * 1000), min(int(b.current_a * 100), INT16_MAX), round(100 * _reported_fraction(v))
+
+
+def _reported_fraction(v: Vehicle) -> float:
+    """The charge the battery monitor reports: the truth, unless a battery_misreport fault says otherwise."""
+    lie = v.faults.misreported_battery(v.clock.now())
+    return v.battery.fraction if lie is None else lie
 
 
 def sys_status(v: Vehicle, mav: Any) -> Any:
@@ -144,16 +150,16 @@ def battery_status(v: Vehicle, mav: Any) -> Any:
     b = v.battery
     mv, ca, pct = _battery_fields(v)
     voltages = [mv] + [UINT16_MAX] * 9
-    consumed = b.consumed_mah if v.battery_known() else -1
+    consumed = round((1.0 - _reported_fraction(v)) * b.capacity_mah) if v.battery_known() else -1
     # PX4's warning levels (lib/battery: BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR) as charge_state.
-    p = v.params
+    p, fraction = v.params, _reported_fraction(v)
     if not v.battery_known():
         state = mavlink.MAV_BATTERY_CHARGE_STATE_UNDEFINED
-    elif b.fraction <= p["BAT_EMERGEN_THR"]:
+    elif fraction <= p["BAT_EMERGEN_THR"]:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
-    elif b.fraction <= p["BAT_CRIT_THR"]:
+    elif fraction <= p["BAT_CRIT_THR"]:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
-    elif b.fraction <= p["BAT_LOW_THR"]:
+    elif fraction <= p["BAT_LOW_THR"]:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
     else:
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK

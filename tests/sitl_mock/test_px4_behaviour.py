@@ -271,3 +271,27 @@ def test_empty_mission_ping_capabilities_param_and_statustext(
     assert len(texts[0].text) == 50 and "flown as 60" in "".join(t.text for t in texts)
     # Not a number: refused, the old value answered.
     assert set_float(gcs, "COM_OF_LOSS_T", math.nan) == 500.0
+
+
+# --------------------------------------------------------------------------- faults for the companion's tests
+def test_battery_misreport_and_refuse_offboard_faults(mock_autopilot_factory: Callable[..., MockAutopilot],
+                                                       ground_station: GroundStation) -> None:
+    gcs = ground_station
+    mock = start_paper(mock_autopilot_factory, gcs, speedup=2.0)
+    take_off(gcs)
+    # The monitor claims a full battery while the truth drains on.
+    assert mock.control({"fault": "battery_jump", "to": 0.3})["ok"]
+    assert mock.control({"fault": "battery_misreport", "to": 1.0, "duration_s": 30})["ok"]
+    reported = gcs.wait("BATTERY_STATUS", condition=lambda m: m.battery_remaining == 100)
+    assert reported.current_consumed == 0 and reported.charge_state == M.MAV_BATTERY_CHARGE_STATE_OK
+    assert mock.status()["battery"] < 0.3
+    # Two OFFBOARD requests refused, the third taken; the mode change says how long the stream ran.
+    assert mock.control({"fault": "refuse_offboard", "times": 2})["ok"]
+    gcs.pump(0.6, send=lambda: gcs.velocity_setpoint(0.0, 0.0, 0.0))
+    results = []
+    for _ in range(3):
+        gcs.velocity_setpoint(0.0, 0.0, 0.0)
+        results.append(gcs.set_mode(OFFBOARD))
+    assert results == [M.MAV_RESULT_TEMPORARILY_REJECTED] * 2 + [M.MAV_RESULT_ACCEPTED]
+    to_offboard = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
+    assert len(to_offboard) == 1 and to_offboard[0]["stream_s"] >= 1.0  # 0.6 s wall at speedup 2
