@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from policies.artifacts.artifact import ArtifactError
 from policies.commands import CommandError
 from policies.exact.policy_check import PolicyError
+from policies.io import InputFileError, OutputPathError
 from policies.world.scenario import ScenarioError
 
 COMMANDS = (
@@ -52,7 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else USAGE_ERROR
     try:
         code: int = args.handler(args)
-    except (ScenarioError, ArtifactError, PolicyError, CommandError) as exc:
+    except (ScenarioError, ArtifactError, PolicyError, CommandError, InputFileError, OutputPathError) as exc:
         print(f"policies: error: {exc}", file=sys.stderr)
         return USAGE_ERROR
     return code

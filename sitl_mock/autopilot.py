@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from mqtt_link import FleetKey
 from policies.world.route import RouteGeometry, energy_units, global_location
 from policies.world.scenario import Scenario
 from sitl_mock.battery import Battery
@@ -57,6 +58,10 @@ SEVERITY = {"offboard_lost": mavlink.MAV_SEVERITY_CRITICAL, "fault": mavlink.MAV
             "setpoint_rejected": mavlink.MAV_SEVERITY_WARNING}
 
 
+class StartupError(RuntimeError):
+    """A socket the mock needs could not be opened (a port in use, an address not ours)."""
+
+
 @dataclass(frozen=True)
 class MockConfig:
     scenario: Scenario
@@ -79,6 +84,8 @@ class MockConfig:
     local_origin: str = "boot"
     """"boot": LOCAL_POSITION_NED's origin where the vehicle boots (EKF2); "scenario": the scenario's."""
     behaviour: Px4Behaviour = field(default_factory=Px4Behaviour)
+    iot_key: FleetKey | None = None
+    """The fleet key the IoT nodes sign their packets with (None: unsigned packets)."""
 
 
 class Autopilot:
@@ -115,7 +122,9 @@ class Autopilot:
         self._statustext_id = 0
         self.streams = Streams(config.speedup)
         self.schedule = FaultSchedule(list(config.faults))
-        self.publisher = IoTPublisher(BrokerAddress.parse(config.mqtt) if config.mqtt else None)
+        broker = BrokerAddress.parse(config.mqtt) if config.mqtt else None
+        self.mqtt_shown = broker.url if broker is not None else None  # never the password
+        self.publisher = IoTPublisher(broker, key=config.iot_key)
         self.truth = GroundTruthLog(config.log_path)
         self.links = [Link(LinkAddress.parse(url), self._on_message) for url in config.connect]
         self.slot = -1
@@ -133,23 +142,38 @@ class Autopilot:
         self.control_port: int | None = None
 
     # ------------------------------------------------------------------ running
-    async def run(self) -> dict[str, Any]:
-        for link in self.links:
-            await link.open()
-        tasks = [asyncio.create_task(self.publisher.run(), name="iot-publisher")]
-        control = None
-        if self.config.control_port is not None:
+    async def open(self) -> asyncio.DatagramTransport | None:
+        """Open the MAVLink links and the control channel; StartupError naming the one that failed."""
+        for link, url in zip(self.links, self.config.connect, strict=True):
+            try:
+                await link.open()
+            except OSError as exc:
+                raise StartupError(f"--connect {url}: cannot open the link ({exc.strerror or exc})") from None
+        if self.config.control_port is None:
+            return None
+        try:
             control, self.control_port = await open_control_channel(self, self.config.control_port)
+        except OSError as exc:
+            for link in self.links:
+                link.close()
+            raise StartupError(f"--control-port {self.config.control_port}: cannot listen "
+                               f"({exc.strerror or exc})") from None
+        return control
+
+    async def run(self) -> dict[str, Any]:
+        control = await self.open()
+        tasks = [asyncio.create_task(self.publisher.run(), name="iot-publisher")]
         self.truth.write({"kind": "start", "schema": SCHEMA, "t": 0.0, "scenario": self.scenario.name,
                           "fingerprint": self.scenario.fingerprint(), "speedup": self.config.speedup,
                           "seed": self.config.seed, "home_ned": list(self.controller.home),
                           "local_origin_ned": list(self.vehicle.local_origin),
                           "station_ned": list(self.scenario.flight.station_ned),
                           "over_route_m": self.config.over_route_m, "connect": list(self.config.connect),
-                          "mqtt": self.config.mqtt, "control_port": self.control_port})
+                          "mqtt": self.mqtt_shown, "iot_signed": self.config.iot_key is not None,
+                          "control_port": self.control_port})
         log.info("ready: scenario %s, speedup %g, links %s, mqtt %s, control port %s",
                  self.scenario.name, self.config.speedup, ", ".join(self.config.connect),
-                 self.config.mqtt or "none", self.control_port)
+                 self.mqtt_shown or "none", self.control_port)
         try:
             while not self._stop.is_set():
                 try:

@@ -5,16 +5,56 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import json
 import logging
+import math
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+from mqtt_link import BrokerAddress, BrokerUrlError, FleetKey, FleetKeyError
+from policies.io import OutputPathError, check_writable_file, dumps_finite
 from policies.world.scenario import ScenarioError, load
-from sitl_mock.autopilot import DEFAULT_OVER_ROUTE_M, Autopilot, MockConfig
+from sitl_mock.autopilot import DEFAULT_OVER_ROUTE_M, Autopilot, MockConfig, StartupError
 from sitl_mock.faults import FaultError, parse_schedule_entry
 from sitl_mock.flight import Px4Behaviour
+from sitl_mock.link import LinkAddress
+
+EXIT_USAGE = 2
+
+
+def _number(low: float, high: float, *, low_open: bool = False) -> Callable[[str], Any]:
+    """A finite number in [low, high] ((low, high] with low_open): NaN never runs forever."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        above = value > low if low_open else value >= low
+        if not math.isfinite(value) or not above or value > high:
+            left = "(" if low_open else "["
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number in {left}{low:g}, {high:g}], got {text}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def _integer(low: int, high: int) -> Callable[[str], Any]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in {low}..{high}, got {text}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,19 +65,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", metavar="URL",
                    help="MAVLink link, udpout://HOST:PORT or udpin://HOST:PORT; repeatable "
                         "(default udpout://127.0.0.1:14540)")
-    p.add_argument("--mqtt", metavar="URL", help="broker for the IoT packets, mqtt://HOST[:PORT]")
-    p.add_argument("--speedup", type=float, default=1.0, metavar="K", help="world runs K× the wall clock")
-    p.add_argument("--seed", type=int, default=0, help="seed of the IoT draws and charging times")
+    p.add_argument("--mqtt", metavar="URL",
+                   help="broker for the IoT packets, mqtt[s]://[USER@]HOST[:PORT][?OPTIONS] "
+                        "(credentials and TLS: docs/mqtt-security.md)")
+    p.add_argument("--iot-key-file", type=Path, metavar="FILE",
+                   help="fleet key the IoT nodes sign their packets with (one line of hex digits)")
+    p.add_argument("--speedup", type=_number(0.0, 1000.0, low_open=True), default=1.0, metavar="K",
+                   help="world runs K× the wall clock, 0 < K ≤ 1000")
+    p.add_argument("--seed", type=_integer(0, 2**63 - 1), default=0,
+                   help="seed of the IoT draws and charging times")
     p.add_argument("--log", type=Path, metavar="FILE", help="ground-truth JSON-lines log")
     p.add_argument("--fault", action="append", default=[], metavar="AT:KIND[:NAME=VALUE,...]",
                    help="schedule a fault at world time AT s, e.g. 30:link_drop:duration_s=5; repeatable")
-    p.add_argument("--control-port", type=int, metavar="PORT",
+    p.add_argument("--control-port", type=_integer(0, 65535), metavar="PORT",
                    help="UDP JSON control channel on 127.0.0.1:PORT (0: any free port, printed)")
-    p.add_argument("--over-route-m", type=float, default=DEFAULT_OVER_ROUTE_M,
+    p.add_argument("--over-route-m", type=_number(0.0, 10_000.0), default=DEFAULT_OVER_ROUTE_M,
                    help="cross-track distance within which the UAV counts as over the route (m)")
     p.add_argument("--start", choices=["station", "route"], default="station",
                    help="where the vehicle boots on the ground (home): the station or the first route corner")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S world seconds")
+    p.add_argument("--duration", type=_number(0.0, 1e9, low_open=True), metavar="S",
+                   help="stop after S world seconds")
     p.add_argument("--local-origin", choices=["boot", "scenario"], default="scenario",
                    help="LOCAL_POSITION_NED's origin: where the vehicle boots, as EKF2 sets it (default), "
                         "or the scenario's frame")
@@ -57,24 +104,36 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="sitl-mock: %(message)s")
     try:
-        if not args.speedup > 0 or args.speedup > 1000:
-            raise ValueError(f"--speedup {args.speedup}: expected a number in (0, 1000]")
         scenario = load(args.scenario)
+        connect = tuple(args.connect or ["udpout://127.0.0.1:14540"])
+        for url in connect:
+            LinkAddress.parse(url)
+        if args.mqtt is not None:
+            BrokerAddress.parse(args.mqtt)
+        key = FleetKey.load(args.iot_key_file) if args.iot_key_file is not None else None
+        if args.log is not None:
+            check_writable_file(args.log)
         faults = tuple(parse_schedule_entry(f) for f in args.fault)
-        config = MockConfig(scenario=scenario, connect=tuple(args.connect or ["udpout://127.0.0.1:14540"]),
-                            mqtt=args.mqtt, speedup=args.speedup, seed=args.seed, log_path=args.log,
-                            faults=faults, control_port=args.control_port, over_route_m=args.over_route_m,
-                            duration_s=args.duration, start=args.start,
+        config = MockConfig(scenario=scenario, connect=connect, mqtt=args.mqtt, speedup=args.speedup,
+                            seed=args.seed, log_path=args.log, faults=faults, control_port=args.control_port,
+                            over_route_m=args.over_route_m, duration_s=args.duration, start=args.start,
                             bat1_capacity_mah=_bat1_capacity(args.bat1_capacity),
                             local_origin=args.local_origin,
                             behaviour=Px4Behaviour(mode_after_disarm=args.mode_after_disarm == "px4",
-                                                   rc=args.rc == "present"))
+                                                   rc=args.rc == "present"),
+                            iot_key=key)
         autopilot = Autopilot(config)
-    except (ScenarioError, FaultError, ValueError) as exc:
-        print(f"sitl-mock: error: {exc}", file=sys.stderr)
-        return 2
-    summary = asyncio.run(_run(autopilot))
-    print(json.dumps({"summary": summary}), flush=True)
+    except BrokerUrlError as exc:
+        return _usage_error(f"--mqtt: {exc}")
+    except OutputPathError as exc:
+        return _usage_error(f"--log {exc}")
+    except (ScenarioError, FaultError, FleetKeyError, ValueError) as exc:
+        return _usage_error(str(exc))
+    try:
+        summary = asyncio.run(_run(autopilot))
+    except StartupError as exc:
+        return _usage_error(str(exc))
+    print(dumps_finite({"summary": summary}), flush=True)
     logging.getLogger("sitl_mock").info(
         "stopped: %d packets published, %d could not be published (broker down or unset), %d suppressed "
         "by iot_stop, %d battery swaps", summary["packets_published"], summary["packets_unpublished"],
@@ -86,6 +145,11 @@ def _bat1_capacity(value: float | None) -> float | None:
     if value is not None and not (value == -1 or 0 < value <= 100_000):
         raise ValueError(f"--bat1-capacity {value}: expected -1 (unknown) or a capacity in (0, 100000] mAh")
     return value
+
+
+def _usage_error(message: str) -> int:
+    print(f"sitl-mock: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
 
 
 async def _run(autopilot: Autopilot) -> dict[str, object]:

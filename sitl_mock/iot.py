@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import Any
 
+from mqtt_link import FleetKey, packet_fields_text
 from policies.world.scenario import Scenario
 from sitl_mock.draws import CommonDraws
 
@@ -39,10 +41,17 @@ class Packet:
     def topic(self) -> str:
         return f"fastorslow/iot/{self.cell}/{self.node_index}"
 
-    def payload(self) -> str:
-        return json.dumps({"schema": SCHEMA, "node": self.node, "cell": self.cell,
-                           "node_index": self.node_index, "seq": self.seq, "ts": round(self.ts, 3),
-                           "slot": self.slot}, separators=(",", ":"))
+    def payload(self, key: FleetKey | None = None) -> str:
+        """The packet as JSON; with the fleet key, signed by its node (the `mac` field)."""
+        ts = round(self.ts, 3)
+        document: dict[str, Any] = {"schema": SCHEMA, "node": self.node, "cell": self.cell,
+                                    "node_index": self.node_index, "seq": self.seq, "ts": ts,
+                                    "slot": self.slot}
+        if key is not None:
+            fields = packet_fields_text(SCHEMA, self.node, self.cell, self.node_index, self.seq, ts,
+                                        self.slot)
+            document["mac"] = key.tag(self.node, fields)
+        return json.dumps(document, separators=(",", ":"))
 
 
 class IoTNodes:

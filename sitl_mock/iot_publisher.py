@@ -3,6 +3,9 @@
 A packet counts as *published* once the broker acknowledged it (PUBACK). While the broker is
 down or unset, packets are counted as *unpublished* and dropped: they never existed for the
 companion, and the mock keeps flying. The connection is retried every `RETRY_S` wall seconds.
+
+The broker's URL carries its security (`mqtt_link.BrokerAddress`: credentials, TLS); with a fleet
+key every packet carries its node's authenticator (`mqtt_link.FleetKey`), as a real node would.
 """
 
 from __future__ import annotations
@@ -10,11 +13,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from dataclasses import dataclass
-from urllib.parse import urlsplit
 
 import aiomqtt
 
+from mqtt_link import BrokerAddress, FleetKey
 from sitl_mock.iot import Packet
 
 log = logging.getLogger(__name__)
@@ -26,29 +28,15 @@ BATCH = 200
 # the broker must not grow the mock's memory without bound).
 MAX_PENDING = 20_000
 
-
-@dataclass(frozen=True)
-class BrokerAddress:
-    host: str
-    port: int
-
-    @classmethod
-    def parse(cls, url: str) -> BrokerAddress:
-        """`mqtt://HOST[:PORT]` (port 1883 by default)."""
-        parts = urlsplit(url)
-        if parts.scheme != "mqtt" or not parts.hostname:
-            raise ValueError(f"--mqtt {url!r}: expected mqtt://HOST[:PORT]")
-        try:
-            port = parts.port or 1883
-        except ValueError:
-            raise ValueError(f"--mqtt {url!r}: the port is not a number") from None
-        return cls(parts.hostname, port)
+__all__ = ["BrokerAddress", "IoTPublisher"]
 
 
 class IoTPublisher:
-    def __init__(self, broker: BrokerAddress | None, client_id: str = "sitl-mock-iot") -> None:
+    def __init__(self, broker: BrokerAddress | None, client_id: str = "sitl-mock-iot",
+                 key: FleetKey | None = None) -> None:
         self.broker = broker
         self.client_id = client_id
+        self.key = key
         self.published = 0
         self.unpublished = 0
         self.connected = False
@@ -77,17 +65,20 @@ class IoTPublisher:
             return
         while True:
             try:
-                async with aiomqtt.Client(self.broker.host, self.broker.port, identifier=self.client_id,
-                                          timeout=PUBLISH_TIMEOUT_S) as client:
+                client = aiomqtt.Client(self.broker.host, self.broker.port, identifier=self.client_id,
+                                        timeout=PUBLISH_TIMEOUT_S, **self.broker.client_options())
+                # A batch is BATCH publishes in flight at once, by design: no warning for it.
+                client.pending_calls_threshold = BATCH + 10
+                async with client:
                     self.connected = True
                     self._outage_reported = False
-                    log.info("MQTT: connected to %s:%d", self.broker.host, self.broker.port)
+                    log.info("MQTT: connected to %s", self.broker.url)
                     await self._publish_forever(client)
             except aiomqtt.MqttError as exc:
                 self._drop_queue()
                 if not self._outage_reported:
-                    log.warning("MQTT broker %s:%d unreachable (%s); IoT packets are counted as unpublished "
-                                "until it answers", self.broker.host, self.broker.port, exc)
+                    log.warning("MQTT broker %s unreachable (%s); IoT packets are counted as unpublished "
+                                "until it answers", self.broker.url, exc)
                     self._outage_reported = True
             finally:
                 self.connected = False
@@ -100,7 +91,8 @@ class IoTPublisher:
                 batch.append(self._queue.get_nowait())
             self._in_flight = len(batch)
             results = await asyncio.gather(
-                *(client.publish(p.topic, p.payload(), qos=1, timeout=PUBLISH_TIMEOUT_S) for p in batch),
+                *(client.publish(p.topic, p.payload(self.key), qos=1, timeout=PUBLISH_TIMEOUT_S)
+                  for p in batch),
                 return_exceptions=True)
             self._in_flight = 0
             failed = [r for r in results if isinstance(r, BaseException)]

@@ -39,6 +39,10 @@ class LinkAddress:
         host, _, port = rest.rpartition(":")
         if not sep or scheme not in ("udpout", "udpin") or not host or not port.isdigit():
             raise ValueError(f"--connect {url!r}: expected udpout://HOST:PORT or udpin://HOST:PORT")
+        if not 1 <= int(port) <= 65535 or len(port) > 5:
+            raise ValueError(f"--connect {url!r}: the port must be in 1..65535")
+        if any(c.isspace() or not c.isprintable() for c in host) or len(host) > 253:
+            raise ValueError(f"--connect {url!r}: {host!r} is not a host name or address")
         return cls(scheme == "udpin", host, int(port))
 
 

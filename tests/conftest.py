@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
+from mqtt_security import BrokerSecurity
+
+# The fuzz suites (test_fuzz_*.py): bounded and derandomized by default, so that CI runs the same
+# examples every time, quickly, and a loaded machine never trips a deadline; `HYPOTHESIS_PROFILE=explore`
+# searches further with fresh random examples.
+settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+settings.register_profile("explore", max_examples=2000, deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture
@@ -15,10 +27,10 @@ def mosquitto_factory(tmp_path: Path) -> Iterator[Callable[..., MosquittoBroker]
     """Start real mosquitto brokers: `mosquitto_factory(persistence=False)`; all are stopped at the end."""
     brokers: list[MosquittoBroker] = []
 
-    def start(*, persistence: bool = False) -> MosquittoBroker:
+    def start(*, persistence: bool = False, security: BrokerSecurity | None = None) -> MosquittoBroker:
         directory = tmp_path / f"mosquitto-{len(brokers)}"
         directory.mkdir()
-        broker = MosquittoBroker(directory, persistence=persistence)
+        broker = MosquittoBroker(directory, persistence=persistence, security=security)
         brokers.append(broker)
         broker.start()
         return broker
@@ -33,6 +45,19 @@ def mosquitto_factory(tmp_path: Path) -> Iterator[Callable[..., MosquittoBroker]
 def mosquitto(mosquitto_factory: Callable[..., MosquittoBroker]) -> MosquittoBroker:
     """A real mosquitto broker on a free loopback port (`persistence false`), stopped after the test."""
     return mosquitto_factory()
+
+
+@pytest.fixture
+def broker_security(tmp_path: Path) -> BrokerSecurity:
+    """Accounts (tests/mqtt_security.py DEFAULT_USERS), a CA, broker and client certificates."""
+    return BrokerSecurity.make(tmp_path / "mqtt-security")
+
+
+@pytest.fixture
+def secure_mosquitto(mosquitto_factory: Callable[..., MosquittoBroker],
+                     broker_security: BrokerSecurity) -> MosquittoBroker:
+    """A real mosquitto with allow_anonymous false, a password file, the project's ACL and TLS only."""
+    return mosquitto_factory(security=broker_security)
 
 
 @pytest.fixture

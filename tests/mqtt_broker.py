@@ -3,7 +3,8 @@
 Used through the fixtures in tests/conftest.py (`mosquitto`, `mosquitto_factory`). A test that needs
 queued QoS 1 messages to survive a broker restart asks for `persistence=True`: mosquitto then writes
 its in-memory database (sessions, subscriptions, queued messages) to a file in the test's tmp dir on
-SIGTERM and reads it back on start.
+SIGTERM and reads it back on start. A test of the locked-down link passes `security=`
+(tests/mqtt_security.py): no anonymous clients, a password file, the project's ACL, TLS.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import time
 from pathlib import Path
 
 from companion.ports import free_port
+from mqtt_security import BrokerSecurity
 
 MOSQUITTO = "/usr/sbin/mosquitto"
 
@@ -33,16 +35,18 @@ class MosquittoBroker:
 
     host = "127.0.0.1"
 
-    def __init__(self, directory: Path, *, persistence: bool = False, port: int | None = None) -> None:
+    def __init__(self, directory: Path, *, persistence: bool = False, port: int | None = None,
+                 security: BrokerSecurity | None = None) -> None:
         self.directory = directory
         self.port = port if port is not None else free_port("tcp")
         self.persistence = persistence
+        self.security = security
         self.config = directory / "mosquitto.conf"
         self.log = directory / "mosquitto.log"
         self._process: subprocess.Popen[bytes] | None = None
         lines = [
             f"listener {self.port} {self.host}",
-            "allow_anonymous true",
+            *(security.config_lines() if security is not None else ["allow_anonymous true"]),
             f"persistence {'true' if persistence else 'false'}",
             # Run as ourselves: as root, mosquitto would drop to user 'mosquitto', which cannot
             # write the persistence file in the test's tmp dir.
@@ -56,7 +60,12 @@ class MosquittoBroker:
 
     @property
     def url(self) -> str:
+        """The anonymous plain URL (a broker with `security` wants `secure_url(user)`)."""
         return f"mqtt://{self.host}:{self.port}"
+
+    def secure_url(self, user: str | None, **options: object) -> str:
+        assert self.security is not None, "a broker without security= has no accounts"
+        return self.security.url(self.port, user, **options)  # type: ignore[arg-type]
 
     @property
     def running(self) -> bool:

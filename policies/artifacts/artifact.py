@@ -20,6 +20,7 @@ import hashlib
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -30,6 +31,8 @@ from numpy.typing import NDArray
 
 from policies.exact.evaluation import exact_figures, model_of
 from policies.exact.policy_check import PolicyError, check_policy
+from policies.io.bounded_read import InputFileError, check_regular_file, read_json_document
+from policies.io.finite_json import dumps_finite
 from policies.world.model import IntArray
 from policies.world.scenario import Scenario, ScenarioError, from_dict
 
@@ -39,6 +42,9 @@ MANIFEST = "manifest.json"
 POLICY_FILE = "policy.npz"
 WEIGHTS_PREFIX = "weights."
 OBJECTIVES = ("discounted", "average")
+MAX_MANIFEST_BYTES = 4 << 20
+MAX_POLICY_BYTES = 256 << 20
+"""`policy.npz` on disk and each array in it, unpacked (a zip bomb is refused before it is inflated)."""
 _MANIFEST_KEYS = (
     "format",
     "format_version",
@@ -110,9 +116,9 @@ def write_artifact(
     except PolicyError as exc:
         raise ArtifactError(f"{out}: {exc}") from None
     try:
-        hyper_json = json.loads(json.dumps(hyperparameters))
+        hyper_json = json.loads(json.dumps(hyperparameters, allow_nan=False))
     except (TypeError, ValueError) as exc:
-        raise ArtifactError(f"{out}: hyperparameters must be plain JSON data ({exc})") from None
+        raise ArtifactError(f"{out}: hyperparameters must be plain, finite JSON data ({exc})") from None
     arrays: dict[str, NDArray[Any]] = {"actions": table}
     for name, value in (weights or {}).items():
         array = np.asarray(value)
@@ -122,9 +128,12 @@ def write_artifact(
 
     if out.exists() and not out.is_dir():
         raise ArtifactError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    policy_file = out / POLICY_FILE
-    _atomic_write(policy_file, lambda f: np.savez(f, allow_pickle=False, **arrays))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        policy_file = out / POLICY_FILE
+        _atomic_write(policy_file, lambda f: np.savez(f, allow_pickle=False, **arrays))
+    except OSError as exc:
+        raise ArtifactError(f"{out}: cannot write the artifact ({exc.strerror or exc})") from None
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -139,8 +148,11 @@ def write_artifact(
         "files": {POLICY_FILE: sha256_of(policy_file)},
         "figures": exact_figures(scenario, table).to_dict(),
     }
-    text = json.dumps(manifest, indent=2) + "\n"
-    _atomic_write(out / MANIFEST, lambda f: f.write(text.encode()))
+    text = dumps_finite(manifest, indent=2) + "\n"
+    try:
+        _atomic_write(out / MANIFEST, lambda f: f.write(text.encode()))
+    except OSError as exc:
+        raise ArtifactError(f"{out}: cannot write the artifact ({exc.strerror or exc})") from None
     return out
 
 
@@ -166,8 +178,12 @@ def read_artifact(path: str | Path, scenario: Scenario | None = None) -> PolicyA
     manifest = _read_manifest(where)
     for name, recorded in manifest["files"].items():
         file = where / name
-        if Path(name).name != name or not file.is_file():
+        if not isinstance(name, str) or Path(name).name != name or name in (".", "..") or not file.exists():
             raise ArtifactError(f"{where}: file {name!r} named in the manifest is missing")
+        try:
+            check_regular_file(file, MAX_POLICY_BYTES)
+        except InputFileError as exc:
+            raise ArtifactError(str(exc)) from None
         actual = sha256_of(file)
         if actual != recorded:
             raise ArtifactError(
@@ -199,12 +215,12 @@ def read_artifact(path: str | Path, scenario: Scenario | None = None) -> PolicyA
 
 def _read_manifest(where: Path) -> dict[str, Any]:
     file = where / MANIFEST
+    if not file.exists():
+        raise ArtifactError(f"{where}: not a policy artifact ({MANIFEST} is missing)")
     try:
-        manifest = json.loads(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ArtifactError(f"{where}: not a policy artifact ({MANIFEST} is missing)") from None
-    except (OSError, ValueError) as exc:
-        raise ArtifactError(f"{file}: cannot read the manifest ({exc})") from None
+        manifest = read_json_document(file, MAX_MANIFEST_BYTES)
+    except InputFileError as exc:
+        raise ArtifactError(f"{file}: cannot read the manifest ({exc.reason})") from None
     if not isinstance(manifest, dict):
         raise ArtifactError(f"{file}: expected a JSON object")
     if manifest.get("format") != FORMAT:
@@ -221,15 +237,32 @@ def _read_manifest(where: Path) -> dict[str, Any]:
         raise ArtifactError(f"{file}: files: expected an object of file name → sha256")
     if not isinstance(manifest["scenario"], dict):
         raise ArtifactError(f"{file}: scenario: expected an object")
+    if not isinstance(manifest["algorithm"], str) or not 0 < len(manifest["algorithm"]) <= 100:
+        raise ArtifactError(f"{file}: algorithm: expected a name of 1 to 100 characters")
+    if manifest["objective"] not in OBJECTIVES:
+        raise ArtifactError(f"{file}: objective: expected one of {', '.join(OBJECTIVES)}, "
+                            f"got {manifest['objective']!r}")
+    if not isinstance(manifest["scenario_fingerprint"], str):
+        raise ArtifactError(f"{file}: scenario_fingerprint: expected a string")
     return manifest
 
 
 def _read_arrays(file: Path) -> tuple[NDArray[Any], dict[str, NDArray[Any]]]:
     try:
+        with zipfile.ZipFile(file) as archive:
+            unpacked = sum(member.file_size for member in archive.infolist())
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ArtifactError(f"{file}: not a numpy archive ({exc})") from None
+    if unpacked > MAX_POLICY_BYTES:
+        raise ArtifactError(f"{file}: the arrays would unpack to {unpacked:,} bytes, beyond the limit of "
+                            f"{MAX_POLICY_BYTES:,}")
+    try:
         with np.load(file, allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError) as exc:
-        raise ArtifactError(f"{file}: cannot read the arrays ({exc})") from None
+    # Whatever a damaged archive raises inside numpy or zipfile (BadZipFile, EOFError, a bad CRC,
+    # a header that lies about the shape), it is a file we cannot read, said in one line.
+    except Exception as exc:
+        raise ArtifactError(f"{file}: cannot read the arrays ({type(exc).__name__}: {exc})") from None
     if "actions" not in arrays:
         raise ArtifactError(f"{file}: missing the array 'actions'")
     weights = {}
@@ -238,6 +271,8 @@ def _read_arrays(file: Path) -> tuple[NDArray[Any], dict[str, NDArray[Any]]]:
             continue
         if not name.startswith(WEIGHTS_PREFIX):
             raise ArtifactError(f"{file}: unexpected array {name!r} (expected 'actions' and 'weights.*')")
+        if not np.issubdtype(array.dtype, np.floating) or not np.isfinite(array).all():
+            raise ArtifactError(f"{file}: array {name!r} must hold finite floating-point weights")
         weights[name[len(WEIGHTS_PREFIX) :]] = array
     return arrays["actions"], weights
 

@@ -15,7 +15,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from policies.artifacts.artifact import POLICY_FILE, PolicyArtifact
+from policies.artifacts.artifact import POLICY_FILE, ArtifactError, PolicyArtifact
+from policies.io.finite_json import dumps_finite
 
 TABLE_FORMAT = "fast-or-slow/policy-table"
 TABLE_FORMAT_VERSION = 1
@@ -44,5 +45,8 @@ def table_document(artifact: PolicyArtifact) -> dict[str, Any]:
 
 def write_table(artifact: PolicyArtifact, out: str | Path) -> Path:
     path = Path(out)
-    path.write_text(json.dumps(table_document(artifact)) + "\n", encoding="utf-8")
+    try:
+        path.write_text(dumps_finite(table_document(artifact)) + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise ArtifactError(f"{path}: cannot write the table ({exc.strerror or exc})") from None
     return path

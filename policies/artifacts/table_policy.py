@@ -24,11 +24,26 @@ from numpy.typing import NDArray
 
 from policies.artifacts.artifact import scenario_differences
 from policies.artifacts.table import TABLE_FORMAT, TABLE_FORMAT_VERSION, actions_checksum
+from policies.io.bounded_read import InputFileError, read_json_document
 from policies.world.scenario import Scenario, ScenarioError, from_dict
+
+MAX_TABLE_BYTES = 64 << 20
+"""A table of the largest world (limits.MAX_STATES entries of one or two digits) fits in this."""
 
 
 class TableError(ValueError):
     """A policy table cannot be used; the message names the file and what is wrong."""
+
+
+def _check_levels(actions: Any, source: str) -> None:
+    """A list of lists of plain integers: `1.7`, `true` and `"1"` are not speed levels."""
+    if not isinstance(actions, list) or not all(isinstance(row, list) for row in actions):
+        raise TableError(f"{source}: actions: expected a (G, E+1) table (a list of lists)")
+    for g, row in enumerate(actions):
+        for e, level in enumerate(row):
+            if not isinstance(level, int) or isinstance(level, bool) or not -(2**63) <= level < 2**63:
+                raise TableError(f"{source}: actions[{g}][{e}] = {json.dumps(level)[:40]} is not an "
+                                 "integer speed level")
 
 
 @dataclass(frozen=True)
@@ -45,12 +60,12 @@ class TablePolicy:
     def load(cls, path: str | Path, scenario: Scenario | None = None) -> TablePolicy:
         """Read and check a table export; with `scenario`, refuse it unless made for that world."""
         where = Path(path)
+        if not where.exists():
+            raise TableError(f"{where}: no such policy table")
         try:
-            doc = json.loads(where.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise TableError(f"{where}: no such policy table") from None
-        except (OSError, ValueError) as exc:
-            raise TableError(f"{where}: cannot read the policy table ({exc})") from None
+            doc = read_json_document(where, MAX_TABLE_BYTES)
+        except InputFileError as exc:
+            raise TableError(f"{where}: cannot read the policy table ({exc.reason})") from None
         return cls.from_document(doc, str(where), scenario)
 
     @classmethod
@@ -65,6 +80,7 @@ class TablePolicy:
         for key in ("scenario", "scenario_fingerprint", "actions", "actions_sha256"):
             if key not in doc:
                 raise TableError(f"{source}: missing key {key!r}")
+        _check_levels(doc["actions"], source)
         actual = actions_checksum(doc["actions"])
         if actual != doc["actions_sha256"]:
             raise TableError(f"{source}: checksum mismatch for actions: the file says sha256 "
@@ -80,13 +96,11 @@ class TablePolicy:
             if differences:
                 joined = "; ".join(d.replace(": artifact ", ": table ") for d in differences)
                 raise TableError(f"{source}: made for another scenario: {joined}")
-        try:
-            actions = np.asarray(doc["actions"], dtype=np.int64)
-        except (TypeError, ValueError):
-            raise TableError(f"{source}: actions: expected a (G, E+1) table of integers") from None
         shape = (made_for.G, made_for.E + 1)
-        if actions.shape != shape:
-            raise TableError(f"{source}: actions: expected shape {shape} (G, E+1), got {actions.shape}")
+        rows = doc["actions"]
+        if len(rows) != shape[0] or any(len(row) != shape[1] for row in rows):
+            raise TableError(f"{source}: actions: expected shape {shape} (G, E+1)")
+        actions = np.asarray(rows, dtype=np.int64)
         if actions.min() < 0 or actions.max() >= made_for.A:
             raise TableError(f"{source}: actions: speed levels must be in 0..{made_for.A - 1}")
         actions.setflags(write=False)

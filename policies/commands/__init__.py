@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from pathlib import Path
 from typing import Any, TypeAlias
 
+from policies.io.finite_json import dumps_finite
+from policies.io.writable import OutputPathError, check_writable_dir, check_writable_file
 from policies.world.scenario import Scenario, load
 
 Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
@@ -24,11 +26,26 @@ def load_scenario(value: str) -> Scenario:
     return load(value)
 
 
+def output_dir(value: str | Path, flag: str) -> Path:
+    """The directory `flag` names, made and tried for writing now, before the work that fills it."""
+    try:
+        return check_writable_dir(value)
+    except OutputPathError as exc:
+        raise CommandError(f"{flag} {exc}") from None
+
+
+def output_file(value: str | Path, flag: str) -> Path:
+    """The file `flag` names, its directory tried for writing now, before the work that fills it."""
+    try:
+        return check_writable_file(value)
+    except OutputPathError as exc:
+        raise CommandError(f"{flag} {exc}") from None
+
+
 def emit(result: dict[str, Any], as_json: bool) -> None:
-    """One JSON object on stdout (`--json`), or one `key: value` line per entry."""
+    """One JSON object on stdout (`--json`; a NaN figure is null), or one `key: value` line per entry."""
     if as_json:
-        json.dump(result, sys.stdout, sort_keys=False)
-        sys.stdout.write("\n")
+        sys.stdout.write(dumps_finite(result) + "\n")
         return
     for key, value in result.items():
         if isinstance(value, dict):

@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario, options
 from policies.exact.evaluation import Figures
 from policies.study.compare import AGENTS, compare
 
@@ -22,9 +22,11 @@ def register(subparsers: Subparsers) -> None:
     p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     p.add_argument("--agents", nargs="+", default=list(AGENTS), choices=list(AGENTS), metavar="AGENT",
                    help=f"agents to run (default: all of {', '.join(AGENTS)})")
-    p.add_argument("--seeds", type=int, default=5, help="seeds 0..K-1 (default 5)")
-    p.add_argument("--steps", type=int, default=50_000, help="environment steps per run (default 50000)")
-    p.add_argument("--charging-time", type=float, metavar="Z", help="use this mean charging time z")
+    p.add_argument("--seeds", type=options.integer(1, 1000), default=5, help="seeds 0..K-1 (default 5)")
+    p.add_argument("--steps", type=options.STEPS, default=50_000,
+                   help="environment steps per run (default 50000)")
+    p.add_argument("--charging-time", type=options.CHARGING_TIME, metavar="Z",
+                   help="use this mean charging time z")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=run)
 

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from policies.artifacts.artifact import read_artifact
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario, options
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import exact_figures, monte_carlo
 
@@ -17,23 +17,27 @@ def register(subparsers: Subparsers) -> None:
     )
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("artifact", nargs="?", metavar="ARTIFACT", help="a policy artifact directory")
-    which.add_argument("--fixed", type=int, metavar="LEVEL", help="the baseline flying always at LEVEL")
+    which.add_argument("--fixed", type=options.integer(0, 1000), metavar="LEVEL",
+                       help="the baseline flying always at LEVEL")
     p.add_argument(
         "--scenario",
         help=f"{SCENARIO_HELP}; an artifact is refused unless made for it (default: the artifact's own)",
     )
     p.add_argument(
         "--charging-time",
-        type=float,
+        type=options.CHARGING_TIME,
         metavar="Z",
         help="evaluate in the same world with mean charging time Z (e.g. the one measured in flight)",
     )
     p.add_argument("--monte-carlo", action="store_true", help="add a Monte Carlo estimate with its interval")
-    p.add_argument("--slots", type=int, default=10_000, help="Monte Carlo: slots per run (default: 10000)")
-    p.add_argument("--runs", type=int, default=100, help="Monte Carlo: independent runs (default: 100)")
-    p.add_argument("--seed", type=int, default=0, help="Monte Carlo: seed (default: 0)")
+    p.add_argument("--slots", type=options.integer(1, 10**9), default=10_000,
+                   help="Monte Carlo: slots per run (default: 10000)")
+    p.add_argument("--runs", type=options.integer(2, 10**6), default=100,
+                   help="Monte Carlo: independent runs (default: 100)")
+    p.add_argument("--seed", type=options.SEED, default=0, help="Monte Carlo: seed (default: 0)")
     p.add_argument(
-        "--confidence", type=float, default=0.95, help="Monte Carlo: interval level (default: 0.95)"
+        "--confidence", type=options.number(0.0, 1.0, low_open=True, high_open=True), default=0.95,
+        help="Monte Carlo: interval level (default: 0.95)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=run)

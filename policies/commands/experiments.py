@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario
+from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario, options, output_dir
 
 
 def register(subparsers: Subparsers) -> None:
@@ -19,11 +19,13 @@ def register(subparsers: Subparsers) -> None:
                               description=__doc__)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for PNGs and report.md")
     p.add_argument("--scenario", default="paper", help=SCENARIO_HELP)
-    p.add_argument("--seeds", type=int, default=3, help="seeds 0..K-1 per learner and z (default 3)")
-    p.add_argument("--steps", type=int, default=50_000, help="environment steps per run (default 50000)")
-    p.add_argument("--z", type=float, nargs="+", default=[5.0, 10.0, 15.0, 20.0, 25.0, 30.0],
+    p.add_argument("--seeds", type=options.integer(1, 1000), default=3,
+                   help="seeds 0..K-1 per learner and z (default 3)")
+    p.add_argument("--steps", type=options.STEPS, default=50_000,
+                   help="environment steps per run (default 50000)")
+    p.add_argument("--z", type=options.CHARGING_TIME, nargs="+", default=[5.0, 10.0, 15.0, 20.0, 25.0, 30.0],
                    help="mean charging times (default 5 10 15 20 25 30; the one nearest 10 makes Fig. 2, 3)")
-    p.add_argument("--curve-every", type=int, default=1_000, metavar="STEPS",
+    p.add_argument("--curve-every", type=options.integer(1, 10**9), default=1_000, metavar="STEPS",
                    help="steps between points of the learning curves")
     p.set_defaults(handler=run)
 
@@ -32,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from policies.study import experiments  # trains networks: imports torch
 
     scenario = load_scenario(args.scenario)
+    output_dir(args.out, "--out")
     if args.seeds < 1 or args.steps < 1:
         raise CommandError("--seeds and --steps must be positive")
     results = experiments.run(args.out, scenario, seeds=range(args.seeds), steps=args.steps,

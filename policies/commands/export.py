@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from policies.artifacts.artifact import PolicyArtifact, read_artifact
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.commands import SCENARIO_HELP, Subparsers, emit, load_scenario, output_file
 
 EXPORT_FORMATS: dict[str, str] = {
     "table": "policies.artifacts.table:write_table",
@@ -42,9 +42,7 @@ def exporter(name: str) -> Callable[[PolicyArtifact, str | Path], Path]:
 def run(args: argparse.Namespace) -> int:
     wanted = load_scenario(args.scenario) if args.scenario else None
     artifact = read_artifact(args.artifact, wanted)
-    out = Path(args.out)
-    if out.parent != Path() and not out.parent.is_dir():
-        raise CommandError(f"--out {out}: directory {out.parent} does not exist")
+    out = output_file(args.out, "--out")
     written = exporter(args.format)(artifact, out)
     result: dict[str, Any] = {"format": args.format, "out": str(written), "algorithm": artifact.algorithm}
     emit(result, args.json)

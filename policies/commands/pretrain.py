@@ -15,7 +15,7 @@ from typing import Any
 
 from policies import pretrained
 from policies.artifacts.artifact import write_artifact
-from policies.commands import CommandError, Subparsers, emit
+from policies.commands import Subparsers, emit, output_dir
 from policies.exact.evaluation import exact_figures
 from policies.exact.solver import solve_average, solve_discounted
 from policies.learn.d3ql_config import D3QLConfig, Objective
@@ -58,8 +58,7 @@ def register(subparsers: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.out.parent.is_dir():
-        raise CommandError(f"--out {args.out}: directory {args.out.parent} does not exist")
+    output_dir(args.out, "--out")
     from policies.learn.d3ql import train  # torch is imported only when a network is trained
 
     summary: dict[str, Any] = {}

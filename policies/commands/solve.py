@@ -7,7 +7,15 @@ import time
 from typing import Any
 
 from policies.artifacts.artifact import write_artifact
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.commands import (
+    SCENARIO_HELP,
+    CommandError,
+    Subparsers,
+    emit,
+    load_scenario,
+    options,
+    output_dir,
+)
 from policies.exact.evaluation import exact_figures, model_of
 from policies.exact.solver import solve_average, solve_discounted
 
@@ -17,7 +25,8 @@ def register(subparsers: Subparsers) -> None:
     p.add_argument("scenario", metavar="SCENARIO", help=SCENARIO_HELP)
     p.add_argument("--objective", choices=("discounted", "average"), required=True)
     p.add_argument(
-        "--gamma", type=float, help="discount for --objective discounted (default: the scenario's)"
+        "--gamma", type=options.number(0.0, 1.0, high_open=True),
+        help="discount for --objective discounted (default: the scenario's)",
     )
     p.add_argument("--out", metavar="ARTIFACT", help="write the optimal policy as an artifact directory")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -30,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--gamma applies to --objective discounted only")
     if args.gamma is not None and not 0.0 <= args.gamma < 1.0:
         raise CommandError(f"--gamma: expected a discount in [0, 1), got {args.gamma}")
+    if args.out:
+        output_dir(args.out, "--out")
     model = model_of(scenario)
     start = time.perf_counter()
     result: dict[str, Any] = {"scenario": scenario.name, "objective": args.objective}

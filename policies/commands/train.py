@@ -10,7 +10,7 @@ import argparse
 import importlib
 from typing import TypeVar
 
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario
+from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario, options, output_dir
 from policies.learn.hyperparameters import flag, from_arguments
 from policies.world.scenario import Scenario
 
@@ -30,8 +30,9 @@ def register(subparsers: Subparsers) -> None:
 def add_run_arguments(p: argparse.ArgumentParser, *, seed_help: str) -> None:
     """`--scenario`, `--steps`, `--seed` (what it seeds: `seed_help`) and `--out`."""
     p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
-    p.add_argument("--steps", type=int, required=True, help="environment steps (slots summed over the batch)")
-    p.add_argument("--seed", type=int, required=True, help=seed_help)
+    p.add_argument("--steps", type=options.STEPS, required=True,
+                   help="environment steps (slots summed over the batch)")
+    p.add_argument("--seed", type=options.SEED, required=True, help=seed_help)
     p.add_argument("--out", required=True, metavar="ARTIFACT", help="artifact directory to write")
 
 
@@ -45,6 +46,7 @@ def run_inputs(args: argparse.Namespace, config_class: type[T], *, environments:
     """The scenario and the learner's configuration (`config_class` from its flags), or a CommandError
     naming the flag: steps and the number of parallel environments (the field `environments`) ≥ 1."""
     scenario = load_scenario(args.scenario)
+    output_dir(args.out, "--out")
     if args.steps < 1:
         raise CommandError(f"--steps: expected a positive number of steps, got {args.steps}")
     try:

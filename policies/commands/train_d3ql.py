@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 from tqdm import tqdm
 
 from policies.artifacts.artifact import write_artifact
-from policies.commands import Subparsers, emit
+from policies.commands import Subparsers, emit, options
 from policies.commands.train import add_output_arguments, add_run_arguments, run_inputs
 from policies.exact.evaluation import exact_figures
 from policies.learn.d3ql_config import D3QLConfig
@@ -27,7 +27,7 @@ def register(subparsers: Subparsers) -> None:
         "d3ql", help="deep dueling double Q-learning (paper Algorithm 1)", description=__doc__
     )
     add_run_arguments(p, seed_help="seed of simulator, network and exploration")
-    p.add_argument("--report-every", type=int, default=0, metavar="STEPS",
+    p.add_argument("--report-every", type=options.integer(0, 10**10), default=0, metavar="STEPS",
                    help="evaluate the greedy policy exactly every this many steps (default: 50 times a run)")
     add_output_arguments(p)
     add_arguments(p, D3QLConfig)

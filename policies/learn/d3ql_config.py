@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
+from policies.learn.hyperparameters import Range, check_ranges
+
 Objective = Literal["discounted", "average"]
 
 
@@ -56,6 +58,9 @@ class D3QLConfig:
     torch_threads: int = 1
     """CPU threads for torch; one is fastest for a network this small."""
 
+    def __post_init__(self) -> None:
+        check_ranges(self, D3QL_RANGES)
+
     def with_overrides(self, **changes: Any) -> D3QLConfig:
         fields = asdict(self)
         unknown = set(changes) - set(fields)
@@ -66,3 +71,24 @@ class D3QLConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+D3QL_RANGES = {
+    "n_envs": Range(1, 4096),
+    "hidden": Range(1, 4096),
+    "buffer_size": Range(1, 10**7),
+    "batch_size": Range(1, 65_536),
+    "learning_rate": Range(0.0, 1.0, low_open=True),
+    "learning_rate_final": Range(0.0, 1.0, low_open=True),
+    "target_update_interval": Range(1, 10**9),
+    "epsilon_start": Range(0.0, 1.0),
+    "epsilon_end": Range(0.0, 1.0),
+    "exploration_fraction": Range(0.0, 1.0, low_open=True),
+    "learning_starts": Range(0, 10**10),
+    "updates_per_iteration": Range(1, 1000),
+    "average_gamma": Range(0.0, 1.0, high_open=True),
+    "average_updates_per_iteration": Range(1, 1000),
+    "grad_clip": Range(0.0, 1e9),
+    "torch_threads": Range(1, 256),
+}
+"""Every numeric field's admissible values (`check_ranges`)."""

@@ -13,8 +13,10 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import math
 import textwrap
 import typing
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -87,3 +89,36 @@ def from_arguments(cls: type[T], args: argparse.Namespace, **overrides: Any) -> 
     }
     given.update(overrides)
     return cls(**given)
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a numeric hyperparameter may take: [low, high], either end open."""
+
+    low: float
+    high: float
+    low_open: bool = False
+    high_open: bool = False
+
+    def holds(self, value: float) -> bool:
+        above = value > self.low if self.low_open else value >= self.low
+        below = value < self.high if self.high_open else value <= self.high
+        return math.isfinite(value) and above and below
+
+    def __str__(self) -> str:
+        left, right = "(" if self.low_open else "[", ")" if self.high_open else "]"
+        return f"{left}{self.low:g}, {self.high:g}{right}"
+
+
+def check_ranges(config: Any, ranges: dict[str, Range]) -> None:
+    """ValueError naming the flag of the first field outside its range (None fields are skipped).
+
+    Called from each hyperparameter dataclass's `__post_init__`, so that a NaN learning rate or a
+    discount of 1 is refused before a run, not discovered in the manifest after it.
+    """
+    for name, allowed in ranges.items():
+        value = getattr(config, name)
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not allowed.holds(value):
+            raise ValueError(f"{flag(name)} {value!r}: expected a finite number in {allowed}")

@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from policies.exact.evaluation import Figures, exact_figures
+from policies.learn.hyperparameters import Range, check_ranges
 from policies.world.model import FloatArray, IntArray
 from policies.world.scenario import Scenario
 from policies.world.simulator import BatchSimulator
@@ -75,6 +76,24 @@ class QLearningConfig:
     """Spread the restarts evenly over the interval; False restarts the whole batch at once."""
     eval_every: int = 0
     """Record the greedy policy's exact figures every this many environment steps (0: 20 points)."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, QLEARNING_RANGES)
+
+
+QLEARNING_RANGES = {
+    "lr": Range(0.0, 1.0, low_open=True),
+    "lr_visits": Range(0.0, 1e12, low_open=True),
+    "lr_power": Range(0.5, 1.0, low_open=True),
+    "gamma": Range(0.0, 1.0, high_open=True),
+    "epsilon_start": Range(0.0, 1.0),
+    "epsilon_end": Range(0.0, 1.0),
+    "epsilon_decay": Range(0.0, 1.0, low_open=True),
+    "envs": Range(1, 65_536),
+    "q_init": Range(-1e12, 1e12),
+    "eval_every": Range(0, 10**10),
+}
+"""Every numeric field's admissible values (`check_ranges`); lr_power as the paper's conditions ask."""
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from policies.io.bounded_read import InputFileError, read_bounded
+from policies.world import limits
+
 # How far the closed length of `[flight].route_ned` may stray from `cells · cell_length_m`.
 ROUTE_LENGTH_TOLERANCE_M = 0.5
 
@@ -173,7 +176,7 @@ _REQUIRED: dict[str, dict[str, type | tuple[type, ...]]] = {
     "learning": {"gamma": (int, float)},
 }
 _FLIGHT_KEYS = {"altitude_m", "route_ned", "station_ned", "battery_reserve"}
-_TYPE_WORDS = {int: "an integer", float: "a number", list: "a list", str: "a string"}
+_TYPE_WORDS = {int: "an integer", float: "a number", list: "a list", str: "a string", dict: "a table"}
 
 
 class _Checker:
@@ -200,9 +203,20 @@ class _Checker:
             self.typed(f"{key}[{i}]", item, kind)
         return list(value)
 
-    def positive(self, key: str, value: float) -> None:
+    def positive(self, key: str, value: float, most: float | None = None) -> None:
         if not value > 0 or not math.isfinite(value):
             raise self.fail(key, f"expected a positive value, got {value!r}")
+        self.at_most(key, value, most)
+
+    def finite(self, key: str, value: float, most: float = limits.MAX_MAGNITUDE) -> None:
+        if not math.isfinite(value):
+            raise self.fail(key, f"expected a finite number, got {value!r}")
+        if abs(value) > most:
+            raise self.fail(key, f"{value!r} is beyond the limit of ±{most:g}")
+
+    def at_most(self, key: str, value: float, most: float | None, what: str = "") -> None:
+        if most is not None and value > most:
+            raise self.fail(key, f"{value!r} is beyond the limit of {most:g}{what}")
 
 
 def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
@@ -215,6 +229,8 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     if "name" not in data:
         raise ck.fail("name", "missing required key")
     name = ck.typed("name", data["name"], str)
+    if not 0 < len(name) <= 100 or not name.isprintable():
+        raise ck.fail("name", f"expected 1 to 100 printable characters, got {name[:100]!r}")
     tables: dict[str, dict[str, Any]] = {}
     for table, keys in _REQUIRED.items():
         if table not in data:
@@ -232,9 +248,13 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     r = tables["route"]
     if r["cells"] < 1:
         raise ck.fail("route.cells", f"expected at least 1 cell, got {r['cells']}")
-    ck.positive("route.cell_length_m", r["cell_length_m"])
-    ck.positive("route.location_step_m", r["location_step_m"])
+    ck.at_most("route.cells", r["cells"], limits.MAX_CELLS, " cells")
+    ck.positive("route.cell_length_m", r["cell_length_m"], limits.MAX_DISTANCE_M)
+    ck.positive("route.location_step_m", r["location_step_m"], limits.MAX_DISTANCE_M)
     locations = r["cell_length_m"] / r["location_step_m"]
+    if locations * r["cells"] > limits.MAX_STATES:
+        raise ck.fail("route.location_step_m", f"{locations * r['cells']:.4g} locations on the route, beyond "
+                      f"the limit of {limits.MAX_STATES:,} states")
     if abs(locations - round(locations)) > 1e-9:
         raise ck.fail(
             "route.location_step_m",
@@ -254,17 +274,21 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     for i, k in enumerate(nodes):
         if k < 0:
             raise ck.fail(f"iot.nodes_per_cell[{i}]", f"expected a count >= 0, got {k}")
+        ck.at_most(f"iot.nodes_per_cell[{i}]", k, limits.MAX_NODES_PER_CELL, " nodes")
+    ck.at_most("iot.nodes_per_cell", sum(nodes), limits.MAX_NODES, " nodes in all")
     iot = IoT(tuple(float(x) for x in p), tuple(int(k) for k in nodes))
 
     u = tables["uav"]
-    ck.positive("uav.slot_s", u["slot_s"])
+    ck.positive("uav.slot_s", u["slot_s"], limits.MAX_SLOT_S)
     speeds = ck.number_list("uav.speeds_mps", u["speeds_mps"], None, integer=False)
     if not speeds:
         raise ck.fail("uav.speeds_mps", "expected at least one speed")
+    ck.at_most("uav.speeds_mps", len(speeds), limits.MAX_SPEED_LEVELS, " speed levels")
     costs = ck.number_list("uav.energy_cost", u["energy_cost"], len(speeds), integer=True)
     for i, v in enumerate(speeds):
-        ck.positive(f"uav.speeds_mps[{i}]", v)
+        ck.positive(f"uav.speeds_mps[{i}]", v, limits.MAX_SPEED_MPS)
         k = v * u["slot_s"] / route.location_step_m
+        ck.at_most(f"uav.speeds_mps[{i}]", k, limits.MAX_ADVANCE, " locations per slot")
         if abs(k - round(k)) > 1e-9 or round(k) < 1:
             raise ck.fail(
                 f"uav.speeds_mps[{i}]",
@@ -274,11 +298,18 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     for i, m in enumerate(costs):
         if m < 1:
             raise ck.fail(f"uav.energy_cost[{i}]", f"expected a positive integer, got {m}")
+        ck.at_most(f"uav.energy_cost[{i}]", m, limits.MAX_ENERGY_COST)
     if u["battery_units"] < 1:
         raise ck.fail("uav.battery_units", f"expected a positive integer, got {u['battery_units']}")
+    states = route.global_locations * (u["battery_units"] + 2)
+    if states > limits.MAX_STATES:
+        raise ck.fail("uav.battery_units", f"{route.global_locations} locations × {u['battery_units']} "
+                      f"energy units make {states:,} states, beyond the limit of {limits.MAX_STATES:,}")
     uav = UAV(float(u["slot_s"]), tuple(float(v) for v in speeds), tuple(costs), u["battery_units"])
 
     rw = tables["reward"]
+    for key in ("omega", "w1", "w2"):
+        ck.finite(f"reward.{key}", rw[key])
     reward = Reward(float(rw["omega"]), float(rw["w1"]), float(rw["w2"]))
     z = tables["charging"]["mean_slots"]
     if not (math.isfinite(z) and z >= 1.0):
@@ -286,6 +317,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
             "charging.mean_slots",
             f"expected a mean charging time of at least 1 slot (geometric on 1, 2, ...), got {z!r}",
         )
+    ck.at_most("charging.mean_slots", z, limits.MAX_MEAN_SLOTS, " slots")
     gamma = tables["learning"]["gamma"]
     if not 0.0 <= gamma < 1.0:
         raise ck.fail("learning.gamma", f"expected a discount in [0, 1), got {gamma!r}")
@@ -321,14 +353,17 @@ def _flight(ck: _Checker, raw: Any, route: Route) -> Flight:
         if key not in _FLIGHT_KEYS:
             raise ck.fail(f"flight.{key}", f"unknown key (expected one of {', '.join(sorted(_FLIGHT_KEYS))})")
     altitude = ck.typed("flight.altitude_m", raw.get("altitude_m", 20.0), (int, float))
-    ck.positive("flight.altitude_m", altitude)
+    ck.positive("flight.altitude_m", altitude, limits.MAX_ALTITUDE_M)
     corners_raw = raw.get("route_ned", [list(c) for c in default_corners])
     ck.typed("flight.route_ned", corners_raw, list)
     if len(corners_raw) < 2:
         raise ck.fail("flight.route_ned", f"expected at least 2 corner points, got {len(corners_raw)}")
+    ck.at_most("flight.route_ned", len(corners_raw), limits.MAX_CELLS * 10, " corner points")
     corners = []
     for i, pt in enumerate(corners_raw):
         pair = ck.number_list(f"flight.route_ned[{i}]", pt, 2, integer=False)
+        for j, x in enumerate(pair):
+            ck.finite(f"flight.route_ned[{i}][{j}]", x, limits.MAX_DISTANCE_M)
         corners.append((float(pair[0]), float(pair[1])))
     closed = sum(
         math.dist(corners[i], corners[(i + 1) % len(corners)]) for i in range(len(corners))
@@ -341,6 +376,8 @@ def _flight(ck: _Checker, raw: Any, route: Route) -> Flight:
         )
     station_raw = raw.get("station_ned", [side / 2.0, side / 2.0])
     station = ck.number_list("flight.station_ned", station_raw, 2, integer=False)
+    for j, x in enumerate(station):
+        ck.finite(f"flight.station_ned[{j}]", x, limits.MAX_DISTANCE_M)
     reserve = ck.typed("flight.battery_reserve", raw.get("battery_reserve", 0.2), (int, float))
     if not 0.0 <= reserve < 1.0:
         raise ck.fail("flight.battery_reserve", f"expected a fraction in [0, 1), got {reserve!r}")
@@ -351,13 +388,19 @@ def load(path: str | Path) -> Scenario:
     """Load a scenario file. A bare name (`paper`) finds a shipped scenario."""
     p = resolve(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario file ({exc.strerror})") from None
+        raw = read_bounded(p, limits.MAX_SCENARIO_BYTES)
+    except InputFileError as exc:
+        raise ScenarioError(f"{path}: cannot read scenario file ({exc.reason})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{p}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{p}: malformed TOML: nested too deeply") from None
     return from_dict(data, source=str(p))
 
 

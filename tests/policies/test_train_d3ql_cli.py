@@ -32,4 +32,4 @@ def test_bad_steps_is_one_clear_error(tmp_path, capsys):
     argv = ["train", "d3ql", "--scenario", "tiny", "--steps", "0", "--seed", "0", "--out", str(tmp_path)]
     code = main(argv)
     assert code == 2
-    assert "--steps: expected a positive number of steps, got 0" in capsys.readouterr().err
+    assert "argument --steps: expected an integer in 1..10000000000, got 0" in capsys.readouterr().err

@@ -38,7 +38,8 @@ def test_bad_arguments_give_one_clear_error() -> None:
     for args, message in [(["--scenario", "nowhere"], "nowhere: cannot read scenario file"),
                           (["--scenario", "tiny", "--connect", "tcp://1.2.3.4:5"], "expected udpout://HOST:PORT"),
                           (["--scenario", "tiny", "--mqtt", "http://broker"], "expected mqtt://HOST[:PORT]"),
-                          (["--scenario", "tiny", "--speedup", "0"], "--speedup 0.0: expected a number")]:
+                          (["--scenario", "tiny", "--speedup", "0"],
+                           "argument --speedup: expected a finite number in (0, 1000]")]:
         result = run(*args)
         assert result.returncode == 2
         errors = [line for line in result.stderr.splitlines() if line.startswith("sitl-mock: error:")]
@@ -61,3 +62,47 @@ def test_udpin_link_answers_whoever_speaks(mock_autopilot_factory) -> None:  # t
         assert ack is not None and ack.result == mavutil.mavlink.MAV_RESULT_UNSUPPORTED
     finally:
         gcs.close()
+
+
+def test_the_campaigns_bad_options_end_in_one_error_line(tmp_path: Path) -> None:
+    """Issue 12's cases: each is refused before the mock opens a socket, with one line naming it."""
+    short_key = tmp_path / "short.key"
+    short_key.write_text("abcd\n")
+    cases = [
+        (["--duration", "nan"], "argument --duration: expected a finite number"),
+        (["--duration", "-5"], "argument --duration"),
+        (["--over-route-m", "-3"], "argument --over-route-m: expected a finite number in [0, 10000]"),
+        (["--over-route-m", "inf"], "argument --over-route-m"),
+        (["--speedup", "nan"], "argument --speedup"),
+        (["--seed", str(2**70)], "argument --seed: expected an integer"),
+        (["--control-port", "70000"], "argument --control-port: expected an integer in 0..65535"),
+        (["--connect", "udpout://127.0.0.1:99999"], "the port must be in 1..65535"),
+        (["--connect", "udpout://127.0.0.1:0"], "the port must be in 1..65535"),
+        (["--mqtt", "mqtt://user:hunter2@127.0.0.1:99999"], "the port is not a number in 1..65535"),
+        (["--mqtt", "mqtts://127.0.0.1?ca=/nowhere"], "ca=/nowhere: no such file"),
+        (["--log", "/proc/x/truth.jsonl"], "--log /proc/x/truth.jsonl: cannot write"),
+        (["--log", str(tmp_path)], "is a directory, expected a file"),
+        (["--iot-key-file", str(tmp_path / "none.key")], "cannot read the fleet key"),
+        (["--iot-key-file", str(short_key)], "a fleet key needs at least 16 bytes"),
+        (["--fault", "nan:link_drop"], "start time nan must be a non-negative number"),
+        (["--scenario", "/dev/zero"], "not a regular file"),
+    ]
+    for extra, message in cases:
+        args = ["--scenario", "tiny", *extra]
+        result = run(*args)
+        assert result.returncode == 2, (extra, result.stderr)
+        assert "Traceback" not in result.stderr and "hunter2" not in result.stderr
+        errors = [line for line in result.stderr.splitlines() if "error:" in line]
+        assert len(errors) == 1 and message in errors[0], (extra, result.stderr)
+
+
+def test_a_link_port_in_use_is_one_error_line() -> None:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        result = run("--scenario", "tiny", "--connect", f"udpin://127.0.0.1:{port}", "--duration", "5")
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    assert f"--connect udpin://127.0.0.1:{port}: cannot open the link" in result.stderr
