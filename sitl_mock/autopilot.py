@@ -86,6 +86,8 @@ class MockConfig:
     behaviour: Px4Behaviour = field(default_factory=Px4Behaviour)
     iot_key: FleetKey | None = None
     """The fleet key the IoT nodes sign their packets with (None: unsigned packets)."""
+    mavlink_key: bytes | None = None
+    """The MAVLink 2 signing key (None: unsigned links, as PX4 with MAV_SIGN_CFG 0)."""
 
 
 class Autopilot:
@@ -126,7 +128,8 @@ class Autopilot:
         self.mqtt_shown = broker.url if broker is not None else None  # never the password
         self.publisher = IoTPublisher(broker, key=config.iot_key)
         self.truth = GroundTruthLog(config.log_path)
-        self.links = [Link(LinkAddress.parse(url), self._on_message) for url in config.connect]
+        self.links = [Link(LinkAddress.parse(url), self._on_message, config.mavlink_key, link_id=i)
+                      for i, url in enumerate(config.connect)]
         self.slot = -1
         self.along = 0.0
         self.last_step = 0.0
@@ -507,7 +510,8 @@ class Autopilot:
                 "packets_pending": self.publisher.pending(), "packets_suppressed": self.packets_suppressed,
                 "battery_swaps": self.station.swaps, "setpoints_rejected": self.setpoints_rejected,
                 "commands_refused": self.commands_refused,
-                "bad_mavlink": sum(link.bad_count for link in self.links)}
+                "bad_mavlink": sum(link.bad_count for link in self.links),
+                "mavlink_unsigned_refused": sum(link.refused_unsigned for link in self.links)}
 
 
 _MESSAGE_HANDLERS = {

@@ -19,7 +19,7 @@ from policies.world.scenario import ScenarioError, load
 from sitl_mock.autopilot import DEFAULT_OVER_ROUTE_M, Autopilot, MockConfig, StartupError
 from sitl_mock.faults import FaultError, parse_schedule_entry
 from sitl_mock.flight import Px4Behaviour
-from sitl_mock.link import LinkAddress
+from sitl_mock.link import LinkAddress, load_signing_key
 
 EXIT_USAGE = 2
 
@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(credentials and TLS: docs/mqtt-security.md)")
     p.add_argument("--iot-key-file", type=Path, metavar="FILE",
                    help="fleet key the IoT nodes sign their packets with (one line of hex digits)")
+    p.add_argument("--mavlink-key-file", type=Path, metavar="FILE",
+                   help="sign every MAVLink message, refuse unsigned ones (64 hex digits; "
+                        "docs/mavlink-signing.md)")
     p.add_argument("--speedup", type=_number(0.0, 1000.0, low_open=True), default=1.0, metavar="K",
                    help="world runs K× the wall clock, 0 < K ≤ 1000")
     p.add_argument("--seed", type=_integer(0, 2**63 - 1), default=0,
@@ -111,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.mqtt is not None:
             BrokerAddress.parse(args.mqtt)
         key = FleetKey.load(args.iot_key_file) if args.iot_key_file is not None else None
+        mavlink_key = load_signing_key(args.mavlink_key_file) if args.mavlink_key_file is not None else None
         if args.log is not None:
             check_writable_file(args.log)
         faults = tuple(parse_schedule_entry(f) for f in args.fault)
@@ -121,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                             local_origin=args.local_origin,
                             behaviour=Px4Behaviour(mode_after_disarm=args.mode_after_disarm == "px4",
                                                    rc=args.rc == "present"),
-                            iot_key=key)
+                            iot_key=key, mavlink_key=mavlink_key)
         autopilot = Autopilot(config)
     except BrokerUrlError as exc:
         return _usage_error(f"--mqtt: {exc}")

@@ -2,6 +2,12 @@
 
 `udpout://HOST:PORT` sends to a listener (a companion on `udpin://0.0.0.0:PORT`) and takes its
 replies on the same socket; `udpin://HOST:PORT` listens and answers whoever spoke last.
+
+With a signing key (`--mavlink-key-file`), the link is MAVLink 2 signed as PX4 does it with
+`MAV_SIGN_CFG` = 2, "always" (PX4: src/modules/mavlink/mavlink_sign_control.cpp): every message
+sent is signed, and an incoming message without a valid signature is dropped, except the three PX4
+always accepts unsigned (RADIO_STATUS, ADSB_VEHICLE, COLLISION). pymavlink checks the signature
+and the timestamp (a replayed message is older than the stream's last one and is refused).
 """
 
 from __future__ import annotations
@@ -9,20 +15,25 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 # MAVLINK20 must be set before pymavlink is imported.
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["COMPONENT_ID", "SYSTEM_ID", "Link", "LinkAddress", "mavlink"]
+__all__ = ["COMPONENT_ID", "SYSTEM_ID", "Link", "LinkAddress", "load_signing_key", "mavlink"]
 
 log = logging.getLogger(__name__)
 
 SYSTEM_ID = 1
 COMPONENT_ID = 1
+SIGNING_EPOCH_S = 1420070400  # MAVLink signing timestamps count 10 µs units from 2015-01-01
+ACCEPTED_UNSIGNED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS, mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE,
+                               mavlink.MAVLINK_MSG_ID_COLLISION})
 
 
 @dataclass(frozen=True)
@@ -46,6 +57,22 @@ class LinkAddress:
         return cls(scheme == "udpin", host, int(port))
 
 
+def load_signing_key(path: str | Path) -> bytes:
+    """A MAVLink 2 signing key: a file of one line of 64 hex digits (32 bytes, PX4's key length)."""
+    where = Path(path)
+    try:
+        with where.open("rb") as f:
+            data = f.read(4097)
+        secret = bytes.fromhex(data.decode("ascii").strip())
+    except OSError as exc:
+        raise ValueError(f"--mavlink-key-file {where}: cannot read ({exc.strerror})") from None
+    except (UnicodeDecodeError, ValueError):
+        raise ValueError(f"--mavlink-key-file {where}: expected one line of 64 hex digits") from None
+    if len(secret) != 32:
+        raise ValueError(f"--mavlink-key-file {where}: expected 32 bytes (64 hex digits), got {len(secret)}")
+    return secret
+
+
 MessageHandler = Callable[["Link", Any], None]
 
 
@@ -64,7 +91,8 @@ class _Protocol(asyncio.DatagramProtocol):
 class Link:
     """One UDP MAVLink endpoint; `handler(link, msg)` gets every good message received."""
 
-    def __init__(self, address: LinkAddress, handler: MessageHandler) -> None:
+    def __init__(self, address: LinkAddress, handler: MessageHandler, signing_key: bytes | None = None,
+                 link_id: int = 0) -> None:
         self.address = address
         self.handler = handler
         self.peer: tuple[str, int] | None = None if address.listen else (address.host, address.port)
@@ -72,6 +100,13 @@ class Link:
         self.mav = mavlink.MAVLink(self, srcSystem=SYSTEM_ID, srcComponent=COMPONENT_ID)
         # Bad bytes become MAVLink_bad_data instead of an exception.
         self.mav.robust_parsing = True
+        if signing_key is not None:
+            signing = self.mav.signing
+            signing.secret_key = signing_key
+            signing.sign_outgoing = True
+            signing.link_id = link_id
+            signing.timestamp = int((max(time.time(), SIGNING_EPOCH_S) - SIGNING_EPOCH_S) * 100_000)
+            signing.allow_unsigned_callback = lambda _mav, msg_id: msg_id in ACCEPTED_UNSIGNED
         self.down = False
         self.sent = 0
         self.received_count = 0
@@ -97,11 +132,14 @@ class Link:
     def send(self, msg: Any) -> None:
         self.mav.send(msg)
 
+    @property
+    def refused_unsigned(self) -> int:
+        """Messages dropped for a missing or bad signature (0 on an unsigned link)."""
+        return int(self.mav.signing.reject_count) if self.mav.signing.secret_key is not None else 0
+
     def received(self, data: bytes, addr: tuple[str, int]) -> None:
         if self.down:
             return
-        if self.address.listen:
-            self.peer = addr
         try:
             messages = self.mav.parse_buffer(data) or []
         except Exception as exc:  # a peer's garbage must never stop the vehicle
@@ -112,6 +150,10 @@ class Link:
             if msg.get_type() == "BAD_DATA":
                 self.bad_count += 1
                 continue
+            # A listening link answers whoever last sent a good (on a signed link: signed) message,
+            # so that a stranger's datagram cannot turn the vehicle's telemetry towards itself.
+            if self.address.listen:
+                self.peer = addr
             self.received_count += 1
             try:
                 self.handler(self, msg)
