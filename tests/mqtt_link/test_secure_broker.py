@@ -19,6 +19,7 @@ from waiting import wait_for
 
 from mqtt_link import BrokerAddress, FleetKey, packet_fields_text
 from policies.world.scenario import load
+from sitl_mock.draws import CommonDraws
 from sitl_mock.iot import SCHEMA, IoTNodes, Packet
 from sitl_mock.iot_publisher import IoTPublisher
 
@@ -116,7 +117,7 @@ async def test_the_mocks_nodes_publish_signed_packets_through_the_locked_broker(
         collecting = asyncio.create_task(collect())
         try:
             assert await wait_for(lambda: publisher.connected, 10.0)
-            nodes = IoTNodes(load("paper"), __import__("random").Random(1))
+            nodes = IoTNodes(load("paper"), CommonDraws(1))
             packets = [p for slot in range(40) for p in nodes.send(2, slot, float(slot))]
             publisher.offer(packets)
             assert await wait_for(lambda: len(received) == len(packets), 10.0), (len(received), len(packets))
