@@ -16,8 +16,9 @@ import subprocess
 import time
 from pathlib import Path
 
-from companion.ports import free_port
 from mqtt_security import BrokerSecurity
+
+from companion.ports import free_port
 
 MOSQUITTO = "/usr/sbin/mosquitto"
 
