@@ -9,7 +9,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
+
+from companion.ports import free_port
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -52,7 +54,7 @@ def test_only_signed_stations_are_heard(mock_autopilot_factory: Callable[..., Mo
                                         tmp_path: Path) -> None:
     key_file = tmp_path / "mavlink.key"
     key_file.write_text(KEY.hex() + "\n")
-    port = free_udp_port()
+    port = free_port()
     mock = mock_autopilot_factory(connect=f"udpin://127.0.0.1:{port}", scenario="tiny",
                                   extra=["--mavlink-key-file", str(key_file)])
     intruder = station(port, None)
