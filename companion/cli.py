@@ -9,6 +9,9 @@ import logging
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from companion.adapt.options import AdaptOptionError, adapt_config, add_adapt_arguments
 from companion.demo import add_demo
 from companion.flight.mission import FlightConfig
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
@@ -31,7 +34,7 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--connect", default="udpin://0.0.0.0:14540", metavar="URL",
                    help="MAVLink link, as MAVSDK spells it (default udpin://0.0.0.0:14540)")
     p.add_argument("--scenario", required=True, help="scenario name (paper, tiny) or TOML file")
-    p.add_argument("--policy", required=True, type=Path, metavar="ARTIFACT",
+    p.add_argument("--policy", type=Path, metavar="ARTIFACT",
                    help="policy artifact directory, or a table from `policies export --format table`")
     p.add_argument("--mqtt", metavar="URL", help="broker for the IoT packets and the reports (mqtt://HOST:PORT)")
     p.add_argument("--ground-mqtt", metavar="URL",
@@ -50,6 +53,7 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="after the flight ends (or is taken over), keep collecting IoT packets until stopped")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, last line")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    add_adapt_arguments(p)
     p.set_defaults(run=_fly)
 
 
@@ -74,19 +78,28 @@ def main(argv: list[str] | None = None) -> int:
 def _fly(args: argparse.Namespace) -> int:
     try:
         scenario = load(args.scenario)
-        policy = SpeedPolicy.load(args.policy, scenario)
+        adapt = adapt_config(args)
+        if args.policy is None and adapt is None:
+            raise AdaptOptionError("--policy is required (or --adapt: it flies the believed world's optimum)")
+        if adapt is not None and args.mqtt is None:
+            raise AdaptOptionError("--adapt needs --mqtt: the IoT packets are what it learns p from")
+        # Without --policy the learner's first plan (the believed world's optimum) replaces this one
+        # before the flight begins.
+        policy = (SpeedPolicy.load(args.policy, scenario) if args.policy is not None
+                  else SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario))
         for url in (args.mqtt, args.ground_mqtt):
             if url is not None:
                 BrokerAddress.parse(url)
         if args.ground_mqtt is not None and args.mqtt is None:
             raise BrokerUrlError("--ground-mqtt needs --mqtt (the packets are collected there first)")
-    except (ScenarioError, PolicyLoadError, BrokerUrlError) as exc:
+    except (ScenarioError, PolicyLoadError, BrokerUrlError, AdaptOptionError) as exc:
         print(f"companion: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
                           max_slots=args.slots, speedup=args.speedup, slot_log=args.slot_log)
     summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
-                              keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt))
+                              keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt,
+                              adapt=adapt))
     print(table(summary))
     if args.json:
         print(json.dumps(summary.to_dict()), flush=True)

@@ -23,6 +23,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from companion.adapt import AdaptConfig, Learning
+from companion.adapt.options import AdaptOptionError, adapt_config, add_adapt_arguments
+from companion.adapt.worlds import adaptive_figures, check_same_route
 from companion.flight.mission import FlightConfig
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
 from companion.ports import free_port
@@ -36,7 +41,10 @@ log = logging.getLogger(__name__)
 
 def add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("demo", help="fly the shipped policy against the mock autopilot, quickly")
-    p.add_argument("--scenario", default="paper", help="scenario name or TOML file (default paper)")
+    p.add_argument("--scenario", default="paper",
+                   help="scenario name or TOML file the companion believes (default paper)")
+    p.add_argument("--world", metavar="TRUE.toml",
+                   help="the world the mock flies, if not the scenario (same route; p, z, energy may differ)")
     p.add_argument("--policy", type=Path, metavar="ARTIFACT", help="policy to fly (default: the shipped one)")
     p.add_argument("--charges", type=int, default=2, help="battery cycles to fly (default 2)")
     p.add_argument("--speedup", type=float, default=10.0, help="the mock's world speed (default 10)")
@@ -45,18 +53,26 @@ def add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (default out/demo)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object, last line")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    add_adapt_arguments(p)
     p.set_defaults(run=run_demo)
 
 
 def run_demo(args: argparse.Namespace) -> int:
     try:
         scenario = load(args.scenario)
+        world = load(args.world) if args.world is not None else scenario
+        check_same_route(world, scenario)
+        adapt = adapt_config(args, seed=args.seed)
         args.out.mkdir(parents=True, exist_ok=True)
-        policy = SpeedPolicy.load(args.policy or shipped_policy(scenario, args.out), scenario)
-    except (ScenarioError, PolicyLoadError, OSError) as exc:
+        if args.policy is None and adapt is not None:
+            # The learner's first plan (the believed world's optimum) replaces it before the flight.
+            policy = SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario)
+        else:
+            policy = SpeedPolicy.load(args.policy or shipped_policy(scenario, args.out), scenario)
+    except (ScenarioError, PolicyLoadError, OSError, AdaptOptionError) as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 2
-    summary, extra = asyncio.run(_demo(args, scenario, policy))
+    summary, extra = asyncio.run(_demo(args, scenario, policy, world, adapt))
     print(table(summary))
     for key, value in extra.items():
         print(f"{key:<22}  {value}")
@@ -121,8 +137,8 @@ class MockProcess:
         return {}
 
 
-async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolicy
-                ) -> tuple[FlightSummary, dict[str, Any]]:
+async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolicy, world: Scenario,
+                adapt: AdaptConfig | None) -> tuple[FlightSummary, dict[str, Any]]:
     # Imported here, not at the top: amqtt takes ~0.4 s to import, and `companion fly` (which shares
     # the command line with the demo) never needs it.
     from companion.iot.embedded_broker import EmbeddedBroker
@@ -140,16 +156,16 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
     slot_log = out / "slots.jsonl"
     config = FlightConfig(scenario=scenario, policy=policy, charges=args.charges, slot_log=slot_log)
     port = free_port("udp")
-    mock = MockProcess(scenario, port, mqtt, args.speedup, args.seed, out)
+    mock = MockProcess(world, port, mqtt, args.speedup, args.seed, out)
     started = time.monotonic()
     try:
         async with MqttServices(mqtt, uav_id="demo", store=store) as iot:
             mock.start()
-            mission = await fly_mission(config, f"udpin://0.0.0.0:{port}", iot)
+            mission = await fly_mission(config, f"udpin://0.0.0.0:{port}", iot, adapt)
             mock_summary = await asyncio.to_thread(mock.stop)
             # The mock has stopped publishing; let the last packets reach the store.
             await _settle(iot, int(mock_summary.get("packets_published", 0)))
-            summary = summarize(scenario, policy, mission.result, iot.collector)
+            summary = summarize(scenario, mission.policy, mission.result, iot.collector)
     finally:
         mock.stop()
         if broker is not None:
@@ -160,9 +176,13 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
         "battery_swaps": mock_summary.get("battery_swaps"),
         "wall_s": round(time.monotonic() - started, 1),
         "speedup": args.speedup,
-        "policy": policy.source,
+        "policy": mission.policy.source,
         "plot": _plot(scenario, mock.truth, slot_log, out / "flight.png"),
     }
+    if args.world is not None:
+        extra["world"] = world.source
+    if isinstance(mission.learning, Learning):
+        extra.update(adaptive_figures(world, mission.result.away_slots, mission.learning))
     return replace(summary), extra
 
 

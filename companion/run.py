@@ -7,6 +7,7 @@ import asyncio
 import logging
 from pathlib import Path
 
+from companion.adapt import AdaptConfig, EstimateStore, Learning
 from companion.flight.mission import FlightConfig, Mission
 from companion.flight.safety import on_stop_signals
 from companion.report.summary import FlightSummary, summarize
@@ -19,11 +20,11 @@ log = logging.getLogger(__name__)
 
 async def fly(
     config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path,
-    keep_collecting: bool = False, ground_mqtt: str | None = None,
+    keep_collecting: bool = False, ground_mqtt: str | None = None, adapt: AdaptConfig | None = None,
 ) -> FlightSummary:
     """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
     async with MqttServices(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt) as iot:
-        mission = await fly_mission(config, connect, iot)
+        mission = await fly_mission(config, connect, iot, adapt)
         if keep_collecting and iot.collector is not None and not mission.result.outcome.startswith("stopped"):
             stop = asyncio.Event()
             on_stop_signals(lambda _name: stop.set())
@@ -32,13 +33,24 @@ async def fly(
         elif iot.collector is not None:
             # The last slot's packets are still on their way.
             await asyncio.sleep(mission.clock.wall_seconds(config.scenario.uav.slot_s) + 0.3)
-        return summarize(config.scenario, config.policy, mission.result, iot.collector)
+        return summarize(config.scenario, mission.policy, mission.result, iot.collector)
 
 
-async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices) -> Mission:
+def learning_for(config: FlightConfig, adapt: AdaptConfig, iot: MqttServices) -> Learning:
+    """The learner of `--adapt`: estimates restored from the store, the believed world's optimum first."""
+    store = EstimateStore(iot.store.path) if iot.store is not None else None
+    learning = Learning(config.scenario, adapt, config.policy, iot.reporter, iot.collector, store)
+    learning.restore()
+    learning.initial_plan()
+    return learning
+
+
+async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, adapt: AdaptConfig | None = None
+                      ) -> Mission:
     """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome."""
     vehicle = MavsdkVehicle()
-    mission = Mission(config, vehicle, iot.reporter, iot.collector)
+    learning = learning_for(config, adapt, iot) if adapt is not None else None
+    mission = Mission(config, vehicle, iot.reporter, iot.collector, learning)
     on_stop_signals(mission.stop)
     connecting = asyncio.ensure_future(vehicle.connect(connect))
     try:

@@ -14,8 +14,10 @@ import contextlib
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol
 
 from companion.flight.charging import fly_charge
 from companion.flight.guidance import SlotPlan
@@ -56,10 +58,27 @@ class FlightConfig:
     slot_log: Path | None = None
 
 
+class Replanning(Protocol):
+    """Who may change the table between slots (`companion.adapt.Learning`, `companion fly --adapt`)."""
+
+    def attach(self, write: Callable[[dict[str, Any]], None]) -> None: ...
+
+    def observe(self, line: dict[str, Any]) -> None: ...
+
+    def at_slot(self, slot: int) -> SpeedPolicy: ...
+
+    def charge_began(self, slot: int) -> None: ...
+
+    async def finish(self, wall_s_per_slot: float) -> None: ...
+
+
 class Mission:
     def __init__(self, config: FlightConfig, vehicle: Vehicle, reporting: Reporting | None = None,
-                 packets: PacketCounting | None = None) -> None:
+                 packets: PacketCounting | None = None, learning: Replanning | None = None) -> None:
         self.config = config
+        self.policy = config.policy
+        """The table flown now: the config's, or the learner's latest (it changes only between slots)."""
+        self.learning = learning
         self.scenario = s = config.scenario
         self.vehicle = vehicle
         self.reporting: Reporting = reporting if reporting is not None else LogReporting()
@@ -72,6 +91,9 @@ class Mission:
                                      self.reporting)
         self.result = FlightResult(outcome="running")
         self.flight_log = FlightLog(self.result, self.reporting, packets, config.slot_log)
+        if learning is not None:
+            self.flight_log.observers.append(learning.observe)
+            learning.attach(self.flight_log.note)
         self._ended: asyncio.Future[str] | None = None
         self.stop_requested: str | None = None
 
@@ -111,6 +133,9 @@ class Mission:
             await self.manoeuvres.hand_back(self.result.outcome)
             self.result.stream = self.stream.figures()
             await self.stream.stop()
+            if self.learning is not None:
+                with contextlib.suppress(Exception):  # the flight's record stands without it
+                    await self.learning.finish(self.clock.wall_seconds(self.scenario.uav.slot_s))
             watcher.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await watcher
@@ -130,6 +155,7 @@ class Mission:
         stateless = 0
         while self.config.max_slots is None or k - self.result.first_slot < self.config.max_slots:
             await self.clock.sleep_until(k * slot_s)
+            self._slot_boundary(k)
             # Stale: no telemetry for a second of the autopilot's time (a quarter second at least).
             stale = max(self.clock.wall_seconds(1.0), 0.25)
             reading = self.mapper.read(carried_to(self.vehicle.latest(), k * slot_s), time.monotonic(), stale)
@@ -154,12 +180,14 @@ class Mission:
             if faults:
                 self.reporting.event("telemetry_fault", {"slot": k, "faults": list(faults)})
             if state.energy == 0:
+                if self.learning is not None:
+                    self.learning.charge_began(k)
                 k = await fly_charge(k, state, faults, self.manoeuvres, self.flight_log, self.mapper)
                 if self.config.charges is not None and self.result.charges >= self.config.charges:
                     break
                 self._pre_roll(k)
                 continue
-            level = self.config.policy.speed_level(state.global_location, state.energy)
+            level = self.policy.speed_level(state.global_location, state.energy)
             self._fly_slot(k, state, level, TelemetryFault.OFF_ROUTE in reading.faults)
             record(SlotRecord(k, k * slot_s, "route", state.global_location, state.cell, state.location,
                               state.energy, level, round(state.along_m, 3), round(state.cross_m, 3), faults))
@@ -168,6 +196,11 @@ class Mission:
         self.result.end_slot = k
         return "done"
 
+    def _slot_boundary(self, k: int) -> None:
+        """Between slots: the only moment the table may change."""
+        if self.learning is not None:
+            self.policy = self.learning.at_slot(k)
+
     def _pre_roll(self, k: int) -> None:
         """Waiting on the route for slot k: hold the location's centre, but take the first slot's speed
         up ahead of time (as between slots), so that it is flown at its speed from its start."""
@@ -175,7 +208,8 @@ class Mission:
         if reading.state is None or reading.state.energy == 0 or reading.faults:
             return
         state = reading.state
-        level = self.config.policy.speed_level(state.global_location, state.energy)
+        self._slot_boundary(k)
+        level = self.policy.speed_level(state.global_location, state.energy)
         self._steer_slot(k - 1, state, speed=0.0, next_speed=self.scenario.uav.speeds_mps[level])
 
     def _fly_slot(self, k: int, state: FlightState, level: int, off_route: bool) -> None:
@@ -187,7 +221,7 @@ class Mission:
         # Where the model says this slot ends, and what the policy will decide there.
         next_g = (state.global_location + s.advance[level]) % s.G
         next_e = state.energy - s.uav.energy_cost[level]
-        next_speed = s.uav.speeds_mps[self.config.policy.speed_level(next_g, next_e)] if next_e > 0 else 0.0
+        next_speed = s.uav.speeds_mps[self.policy.speed_level(next_g, next_e)] if next_e > 0 else 0.0
         self._steer_slot(k, state, speed=s.uav.speeds_mps[level], next_speed=next_speed)
 
     def _steer_slot(self, k: int, state: FlightState, *, speed: float, next_speed: float) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, Any, Protocol
@@ -80,6 +81,8 @@ class FlightLog:
         self.packets = packets
         self.slot_log_path = slot_log
         self._file: IO[str] | None = None
+        self.observers: list[Callable[[dict[str, Any]], None]] = []
+        """Called with every line of the slot log, in order (the adaptive learner reads them)."""
 
     def open(self) -> None:
         if self.slot_log_path is not None:
@@ -96,6 +99,12 @@ class FlightLog:
         if record.slot - 1 >= (self.result.first_slot or 0) and self.packets is not None:
             report["packets_previous_slot"] = self.packets.packets_in_slot(record.slot - 1)
         self.reporting.slot(report)
+        self.note(asdict(record))
+
+    def note(self, line: dict[str, Any]) -> None:
+        """One line of the slot log (a slot's record, or a later fact about one, e.g. its packets)."""
         if self._file is not None:
-            self._file.write(json.dumps(asdict(record)) + "\n")
+            self._file.write(json.dumps(line) + "\n")
             self._file.flush()
+        for observer in self.observers:
+            observer(line)

@@ -54,6 +54,7 @@ class IotCollector:
         self.backoff = backoff or Backoff()
         self._per_slot: Counter[int] = Counter()
         self._per_cell: Counter[int] = Counter()
+        self._per_slot_cell: Counter[tuple[int, int]] = Counter()
         self._stored = 0
         self._duplicates = 0
         self._quarantined = 0
@@ -66,6 +67,10 @@ class IotCollector:
     def packets_in_slot(self, slot: int) -> int:
         """New packets stored so far whose `slot` field (the mock's slot number) is `slot`: d of that slot."""
         return self._per_slot[slot]
+
+    def packets_in_slot_cell(self, slot: int, cell: int) -> int:
+        """New packets stored so far of slot `slot` (the mock's slot number) from cell `cell`'s nodes."""
+        return self._per_slot_cell[slot, cell]
 
     def packets_in_cell(self, cell: int) -> int:
         return self._per_cell[cell]
@@ -165,6 +170,7 @@ class IotCollector:
         for packet in outcome.new:
             self._per_slot[packet.slot] += 1
             self._per_cell[packet.cell] += 1
+            self._per_slot_cell[packet.slot, packet.cell] += 1
         self._stored += len(outcome.new)
         self._duplicates += outcome.duplicates
         self._quarantined += outcome.quarantined

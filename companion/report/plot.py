@@ -25,6 +25,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
+from policies.estimate import PACKETS_KIND
 from policies.world.route import RouteGeometry
 from policies.world.scenario import Scenario, load
 
@@ -138,8 +139,10 @@ def read_slot_log(path: Path, scenario: Scenario) -> FlightTrack:
     kinds: list[tuple[float, bool]] = []
     energy: list[tuple[float, float | None]] = []
     for number, record in _lines(path):
-        t = _number(path, number, record, "autopilot_time_s")
         kind = record.get("kind")
+        if kind == PACKETS_KIND:
+            continue  # a slot's packet count, written later by --adapt (docs/adaptive.md): not a slot
+        t = _number(path, number, record, "autopilot_time_s")
         kinds.append((t, kind in ("depleted", "away")))
         energy.append((t, _optional_number(record, "energy") if kind in ("route", "depleted") else None))
         along = _optional_number(record, "along_m")

@@ -1,0 +1,77 @@
+"""A mock that flies one world while the companion believes another (`companion demo --world`).
+
+The two must share everything the companion maps telemetry and rewards with (route, geometry,
+speeds, battery, reward, nodes per cell); they may differ in what the companion is meant to learn:
+the rates p, the charging time and the energy per level (and their names and learning settings).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from policies.world.scenario import Scenario, ScenarioError
+
+MAY_DIFFER = {("iot", "p"), ("charging", "mean_slots"), ("uav", "energy_cost"), ("learning", "gamma")}
+
+
+def check_same_route(true: Scenario, believed: Scenario) -> None:
+    """Raise `ScenarioError` naming every key that differs and must not."""
+    a, b = true.to_dict(), believed.to_dict()
+    differ = []
+    for table in sorted(set(a) | set(b)):
+        if table == "name":
+            continue
+        ta, tb = a.get(table), b.get(table)
+        if not isinstance(ta, dict) or not isinstance(tb, dict):
+            if ta != tb:
+                differ.append(table)
+            continue
+        for key in sorted(set(ta) | set(tb)):
+            if (table, key) not in MAY_DIFFER and ta.get(key) != tb.get(key):
+                differ.append(f"{table}.{key}: world {_short(ta.get(key))}, scenario {_short(tb.get(key))}")
+    if differ:
+        raise ScenarioError(f"--world {true.source} and --scenario {believed.source} must fly the same route "
+                            f"(only p, charging and energy per level may differ): " + "; ".join(differ))
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def true_world_as_flown(true: Scenario, away_slots: list[int]) -> Scenario:
+    """The world the mock flew, with the time away this flight measured (the paper's world has no
+    transit: its z then stands for the whole time away, as in `companion.report.summary`)."""
+    if not away_slots:
+        return true
+    return true.with_charging_time(max(sum(away_slots) / len(away_slots) - 1.0, 1.0))
+
+
+def adaptive_figures(true: Scenario, away_slots: list[int], learning: Any) -> dict[str, Any]:
+    """What `--adapt` adds to the demo's summary: the final estimates and how the tables do in truth.
+
+    `adapted_gain_true`: the table flown at the end; `final_plan_gain_true`: the plan made from every
+    cycle, at the last charge (the flight ended before it could take over; the next flight's first
+    table is solved from the same estimates)."""
+    from policies.adapt import exact_gain, solve_optimum
+
+    world = true_world_as_flown(true, away_slots)
+    estimates = learning.estimator.estimates()
+    plans = learning.plans
+    optimum = exact_gain(world, solve_optimum(world))
+    adapted = exact_gain(world, learning.policy.actions)
+    final = learning.final_plan
+    return {
+        "p_estimate": list(estimates.p),  # unrounded: `policies calibrate` on the slot log gives these
+        "p_interval": [list(i) for i in estimates.p_interval],
+        "p_true": list(true.iot.p),
+        "swap_slots_estimate": round(estimates.swap_slots.mean, 4),
+        "policy_updates": len(learning.updates),
+        "replan_cpu_s_max": round(max((p.cpu_s for p in plans), default=0.0), 4),
+        "adapted_gain_true": adapted,
+        "final_plan_gain_true": exact_gain(world, final.actions) if final is not None else adapted,
+        "prior_gain_true": exact_gain(world, plans[0].actions) if plans else None,
+        "optimal_gain_true": optimum,
+        "adapted_fraction_of_optimum": adapted / optimum if optimum else None,
+        "true_world": f"{true.source} with the measured time away (z = {world.z:.3f})",
+    }
