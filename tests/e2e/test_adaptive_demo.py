@@ -28,7 +28,8 @@ def test_adaptive_demo_learns_the_true_rates_and_calibrate_reproduces_them(
     try:
         done = subprocess.run(
             [sys.executable, "-m", "companion", "demo", "--scenario", str(prior), "--world", "tiny",
-             "--adapt", "--charges", "4", "--speedup", "5", "--mqtt", mosquitto.url, "--out", str(out), "--json"],
+             "--adapt", "--charges", "4", "--speedup", "5", "--mqtt", mosquitto.url, "--out", str(out),
+             "--json"],
             capture_output=True, text=True, timeout=120)
         assert done.returncode == 0, done.stderr[-3000:]
         summary = json.loads(done.stdout.strip().splitlines()[-1])
