@@ -27,7 +27,7 @@ import numpy as np
 
 from companion.adapt import AdaptConfig, Learning
 from companion.adapt.options import AdaptOptionError, adapt_config, add_adapt_arguments
-from companion.adapt.worlds import adaptive_figures, check_same_route
+from companion.adapt.worlds import adaptive_figures, check_same_route, write_updates
 from companion.flight.mission import FlightConfig
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
 from companion.ports import free_port
@@ -183,6 +183,7 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
         extra["world"] = world.source
     if isinstance(mission.learning, Learning):
         extra.update(adaptive_figures(world, mission.result.away_slots, mission.learning))
+        extra["policy_updates_log"] = str(write_updates(mission.learning, out))
     return replace(summary), extra
 
 

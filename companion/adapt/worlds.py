@@ -7,7 +7,11 @@ the rates p, the charging time and the energy per level (and their names and lea
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from policies.world.scenario import Scenario, ScenarioError
 
@@ -45,6 +49,16 @@ def true_world_as_flown(true: Scenario, away_slots: list[int]) -> Scenario:
     if not away_slots:
         return true
     return true.with_charging_time(max(sum(away_slots) / len(away_slots) - 1.0, 1.0))
+
+
+def write_updates(learning: Any, out: Path) -> Path:
+    """Each policy change (the `policy_update` events, one JSON line each) and its table (`tables.npz`,
+    key `update_N`), for benches that judge every table flown."""
+    path = out / "policy_updates.jsonl"
+    path.write_text("".join(json.dumps(u) + "\n" for u in learning.updates), encoding="utf-8")
+    tables = {f"update_{i + 1}": plan.actions for i, plan in enumerate(learning.plans)}
+    np.savez_compressed(out / "tables.npz", **tables)
+    return path
 
 
 def adaptive_figures(true: Scenario, away_slots: list[int], learning: Any) -> dict[str, Any]:
