@@ -92,6 +92,8 @@ def battery_cycles(scenario: Scenario, out: Path) -> list[tuple[int, BatteryCycl
             reward += r.omega + r.w1 * d - r.w2 * scenario.uav.energy_cost[rec["speed_level"]]
         elif rec["kind"] in ("depleted", "away"):
             away += 1
+    if start is not None and away:  # the flight ended back on the route after its last charge
+        cycles.append((start, BatteryCycle(route, away, reward, packets)))
     return cycles
 
 
