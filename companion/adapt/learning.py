@@ -63,6 +63,8 @@ class AdaptConfig:
     """Beta(1, 1) for every cell instead of the scenario's p."""
     prior_weight: float | None = None
     """Node-slots the scenario's p is worth per cell (None: K_c, one slot)."""
+    learn_energy: bool = False
+    """Re-plan with the measured energy per level (`policies.estimate.calibrated` says why not by default)."""
     replan_every_slots: int | None = None
     """Also re-plan every this many route slots (None: at each charge only)."""
     seed: int = 0
@@ -124,7 +126,8 @@ class Learning:
 
     def initial_plan(self) -> Plan:
         """The believed world's optimum before flying (synchronous: call it before the flight)."""
-        plan = replan(self.scenario, self.estimator, self.config.rule, rng=self.rng)
+        plan = replan(self.scenario, self.estimator, self.config.rule, rng=self.rng,
+                      learn_energy=self.config.learn_energy)
         self._adopt(plan, None, "start")
         return plan
 
@@ -184,7 +187,8 @@ class Learning:
             self._emit(time.monotonic())
         snapshot = self.estimator.snapshot()
         try:
-            plan = await asyncio.to_thread(replan, self.scenario, snapshot, self.config.rule, rng=self.rng)
+            plan = await asyncio.to_thread(replan, self.scenario, snapshot, self.config.rule, rng=self.rng,
+                                           learn_energy=self.config.learn_energy)
             if self.store is not None:
                 await asyncio.to_thread(self.store.save, self.scenario.name, snapshot.state())
         except Exception:  # a failed re-plan leaves the current table flying

@@ -22,14 +22,17 @@ def add_adapt_arguments(p: argparse.ArgumentParser) -> None:
                    help="p's prior: the scenario's p (default) or Beta(1, 1) for every cell")
     g.add_argument("--prior-weight", type=float, metavar="W",
                    help="node-slots the scenario's p is worth per cell (default K_c: one slot)")
+    g.add_argument("--learn-energy", action="store_true",
+                   help="re-plan with the measured energy per level too (default: the scenario's m_a)")
     g.add_argument("--replan-every", type=int, metavar="SLOTS",
                    help="also re-plan every SLOTS route slots (default: at each charge only)")
 
 
 def adapt_config(args: argparse.Namespace, seed: int = 0) -> AdaptConfig | None:
     """The learner's settings, or None without `--adapt`; raises `AdaptOptionError` on a bad option."""
-    used = [name for name, default in (("--prior", "scenario"), ("--prior-weight", None),
-                                       ("--replan-every", None), ("--rule", DEFAULT_RULE))
+    defaults = (("--prior", "scenario"), ("--prior-weight", None), ("--learn-energy", False),
+                ("--replan-every", None), ("--rule", DEFAULT_RULE))
+    used = [name for name, default in defaults
             if getattr(args, name[2:].replace("-", "_")) != default]
     if not args.adapt:
         if used:
@@ -40,4 +43,4 @@ def adapt_config(args: argparse.Namespace, seed: int = 0) -> AdaptConfig | None:
     if args.replan_every is not None and args.replan_every < 1:
         raise AdaptOptionError(f"--replan-every: expected a positive slot count, got {args.replan_every}")
     return AdaptConfig(rule=args.rule, uniform_prior=args.prior == "uniform", prior_weight=args.prior_weight,
-                       replan_every_slots=args.replan_every, seed=seed)
+                       replan_every_slots=args.replan_every, seed=seed, learn_energy=args.learn_energy)

@@ -1,7 +1,7 @@
 """Re-planning from estimates: the believed world for an exploration rule, and its exact optimum.
 
-`believed_world` is the prior scenario with the estimator's time away and energy per level
-(`policies.estimate.calibrated`) and p chosen by the exploration rule:
+`believed_world` is the prior scenario with the estimator's swap time (and, with `learn_energy`, its
+energy per level; `policies.estimate.calibrated`) and p chosen by the exploration rule:
 
 - `certainty` (certainty equivalence): p = the posterior mean;
 - `optimism`: p = the upper end of each cell's credible interval (optimism in the face of
@@ -83,9 +83,10 @@ def _running(x: Any) -> dict[str, Any]:
             "high": None if x.high is None else round(x.high, 6), "samples": x.samples}
 
 
-def believed_world(prior: Scenario, estimator: FlightEstimator, rule: Rule, rng: random.Random) -> Scenario:
+def believed_world(prior: Scenario, estimator: FlightEstimator, rule: Rule, rng: random.Random, *,
+                   learn_energy: bool = False) -> Scenario:
     estimates = estimator.estimates()
-    world = calibrated(prior, estimates, name=f"{prior.name}-believed")
+    world = calibrated(prior, estimates, name=f"{prior.name}-believed", learn_energy=learn_energy)
     if rule == "certainty":
         return world
     if rule == "optimism":
@@ -101,10 +102,10 @@ def believed_world(prior: Scenario, estimator: FlightEstimator, rule: Rule, rng:
 
 def replan(prior: Scenario, estimator: FlightEstimator, rule: Rule = DEFAULT_RULE, *,
            rng: random.Random | None = None, solve: Solver = solve_optimum,
-           evaluate: Evaluator = exact_gain) -> Plan:
+           evaluate: Evaluator = exact_gain, learn_energy: bool = False) -> Plan:
     """The believed world's exact optimum (call it in a worker: on `paper` it takes ~0.1 s of CPU)."""
     cpu, wall = time.thread_time(), time.perf_counter()
-    world = believed_world(prior, estimator, rule, rng or random.Random(0))
+    world = believed_world(prior, estimator, rule, rng or random.Random(0), learn_energy=learn_energy)
     actions = solve(world)
     gain = evaluate(world, actions)
     return Plan(actions, world, gain, rule, estimator.estimates(), time.thread_time() - cpu,

@@ -37,6 +37,8 @@ def register(subparsers: Subparsers) -> None:
                    help="node-slots the scenario's p is worth per cell (default: K_c, one slot)")
     p.add_argument("--band-m", type=float, default=DEFAULT_BAND_M,
                    help=f"cross-track metres within which nodes are heard (default {DEFAULT_BAND_M:g})")
+    p.add_argument("--learn-energy", action="store_true",
+                   help="write the measured energy per level (rounded) into the calibrated scenario")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=run)
 
@@ -72,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     estimates = estimator.estimates()
     result = summary(estimates)
     if args.out is not None:
-        world = calibrated(scenario, estimates)
+        world = calibrated(scenario, estimates, learn_energy=args.learn_energy)
         logs = " ".join(str(p) for p in args.slot_logs)
         args.out.write_text(to_toml(world, f"Calibrated by `policies calibrate` from {logs}\n"
                                            f"prior: {scenario.source}, {estimates.prior}"), encoding="utf-8")

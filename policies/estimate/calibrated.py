@@ -5,8 +5,12 @@ The calibrated scenario is the prior scenario with
 - `charging.mean_slots` = the measured swap time (the time away less the world's flight out and
   back; in the paper's world a charge is the depleted slot plus CH(g) for z slots, so z = mean slots
   away − 1), at least 1;
-- `uav.energy_cost` = the measured units per slot at each level, rounded to the model's whole units
-  (at least 1); a level never flown keeps the prior's cost.
+- with `learn_energy`, `uav.energy_cost` = the measured units per slot at each level, rounded to the
+  model's whole units (at least 1; a level never flown keeps the prior's cost). Off by default: in
+  the paper's world m_a is a constant of the model, and what a slot at level a costs in the air mixes
+  in the speed changes within it (a slot at the fastest level that starts from the slowest costs
+  less than m_2: the mock measured 3.1 units against m_2 = 4 on rect5), so re-planning with it
+  optimizes a world other than the one the table is judged in. The estimate is reported either way.
 Everything else (route, reward, learning, flight) is the prior's.
 """
 
@@ -21,16 +25,18 @@ from policies.estimate.estimator import EstimateError, Estimates
 from policies.world.scenario import Scenario, from_dict
 
 
-def calibrated(prior: Scenario, estimates: Estimates, name: str | None = None) -> Scenario:
+def calibrated(prior: Scenario, estimates: Estimates, name: str | None = None, *,
+               learn_energy: bool = False) -> Scenario:
     d = prior.to_dict()
     d["name"] = name or f"{prior.name}-calibrated"
     d["iot"]["p"] = [float(p) for p in estimates.p]
     if estimates.swap_slots.samples > 0:
         d["charging"]["mean_slots"] = max(estimates.swap_slots.mean, 1.0)
-    d["uav"]["energy_cost"] = [
-        max(1, round(e.mean)) if e.samples > 0 else cost
-        for e, cost in zip(estimates.energy, prior.uav.energy_cost, strict=True)
-    ]
+    if learn_energy:
+        d["uav"]["energy_cost"] = [
+            max(1, round(e.mean)) if e.samples > 0 else cost
+            for e, cost in zip(estimates.energy, prior.uav.energy_cost, strict=True)
+        ]
     return from_dict(d, source=f"{prior.source} (calibrated)")
 
 

@@ -175,7 +175,9 @@ def test_calibrated_scenario_carries_the_estimates() -> None:
     world = calibrated(tiny, est.estimates())
     assert world.iot.p == est.estimates().p
     assert world.charging.mean_slots == 9.0  # 10 slots away − the depleted slot
-    assert world.uav.energy_cost == (1, 3)   # level 1 measured 3 units; level 0 never measured: prior's
+    assert world.uav.energy_cost == (1, 2)   # the model's m_a unless asked
+    learned = calibrated(tiny, est.estimates(), learn_energy=True)
+    assert learned.uav.energy_cost == (1, 3)  # level 1 measured 3 units; level 0 never measured: prior's
     assert world.route == tiny.route and world.flight == tiny.flight
     assert from_dict(world.to_dict()) == world
 
