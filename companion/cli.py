@@ -34,8 +34,9 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--connect", default="udpin://0.0.0.0:14540", metavar="URL",
                    help="MAVLink link, as MAVSDK spells it (default udpin://0.0.0.0:14540)")
     p.add_argument("--scenario", required=True, help="scenario name (paper, tiny) or TOML file")
-    p.add_argument("--policy", type=Path, metavar="ARTIFACT",
-                   help="policy artifact directory, or a table from `policies export --format table`")
+    p.add_argument("--policy", metavar="ARTIFACT|fixed:LEVEL",
+                   help="policy artifact directory, a table from `policies export --format table`, "
+                        "or fixed:LEVEL (one speed level everywhere)")
     p.add_argument("--mqtt", metavar="URL", help="broker for the IoT packets and the reports (mqtt://HOST:PORT)")
     p.add_argument("--ground-mqtt", metavar="URL",
                    help="ground broker the stored packets are forwarded to (fastorslow/uav/<id>/data)")
@@ -85,7 +86,7 @@ def _fly(args: argparse.Namespace) -> int:
             raise AdaptOptionError("--adapt needs --mqtt: the IoT packets are what it learns p from")
         # Without --policy the learner's first plan (the believed world's optimum) replaces this one
         # before the flight begins.
-        policy = (SpeedPolicy.load(args.policy, scenario) if args.policy is not None
+        policy = (SpeedPolicy.from_argument(args.policy, scenario) if args.policy is not None
                   else SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario))
         for url in (args.mqtt, args.ground_mqtt):
             if url is not None:

@@ -45,7 +45,9 @@ def add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="scenario name or TOML file the companion believes (default paper)")
     p.add_argument("--world", metavar="TRUE.toml",
                    help="the world the mock flies, if not the scenario (same route; p, z, energy may differ)")
-    p.add_argument("--policy", type=Path, metavar="ARTIFACT", help="policy to fly (default: the shipped one)")
+    p.add_argument("--policy", metavar="ARTIFACT|fixed:LEVEL",
+                   help="policy to fly: an artifact, a table export, or fixed:LEVEL "
+                        "(default: the shipped one)")
     p.add_argument("--charges", type=int, default=2, help="battery cycles to fly (default 2)")
     p.add_argument("--speedup", type=float, default=10.0, help="the mock's world speed (default 10)")
     p.add_argument("--seed", type=int, default=0, help="the mock's seed (IoT draws, charging times)")
@@ -68,7 +70,8 @@ def run_demo(args: argparse.Namespace) -> int:
             # The learner's first plan (the believed world's optimum) replaces it before the flight.
             policy = SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario)
         else:
-            policy = SpeedPolicy.load(args.policy or shipped_policy(scenario, args.out), scenario)
+            policy = (SpeedPolicy.from_argument(args.policy, scenario) if args.policy is not None
+                      else SpeedPolicy.load(shipped_policy(scenario, args.out), scenario))
     except (ScenarioError, PolicyLoadError, OSError, AdaptOptionError) as exc:
         print(f"companion demo: error: {exc}", file=sys.stderr)
         return 2

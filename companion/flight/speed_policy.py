@@ -2,7 +2,8 @@
 
 Loaded from a policy artifact directory (`policies.artifacts.artifact`) or from a table export
 (`policies export ART --format table --out FILE.json`, read by `policies.artifacts.table_policy`); either is
-refused when it was made for another scenario, with a message saying what differs.
+refused when it was made for another scenario, with a message saying what differs. `fixed:LEVEL`
+is the baseline that flies speed level LEVEL everywhere (an A/B against a learned policy).
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from policies.world.scenario import Scenario
+
+FIXED_PREFIX = "fixed:"
 
 
 class PolicyLoadError(ValueError):
@@ -34,6 +37,27 @@ class SpeedPolicy:
     def speed_level(self, global_location: int, energy: int) -> int:
         """The level to fly from (g, e), e ≥ 1."""
         return self._table[global_location][energy]
+
+    @classmethod
+    def fixed(cls, scenario: Scenario, level: int) -> SpeedPolicy:
+        """Speed level `level` in every state."""
+        if not 0 <= level < scenario.A:
+            raise PolicyLoadError(f"{FIXED_PREFIX}{level}: speed level outside 0..{scenario.A - 1} "
+                                  f"(scenario {scenario.name}: speeds_mps {list(scenario.uav.speeds_mps)})")
+        from policies.exact.baselines import fixed_speed
+
+        return cls(fixed_speed(scenario, level), scenario, f"{FIXED_PREFIX}{level}")
+
+    @classmethod
+    def from_argument(cls, text: str, scenario: Scenario) -> SpeedPolicy:
+        """`--policy`: `fixed:LEVEL`, a policy artifact directory or a table export."""
+        if text.startswith(FIXED_PREFIX):
+            level = text[len(FIXED_PREFIX):]
+            if not level.isdigit():
+                raise PolicyLoadError(f"{text}: expected fixed:LEVEL with LEVEL a speed level "
+                                      f"0..{scenario.A - 1}")
+            return cls.fixed(scenario, int(level))
+        return cls.load(text, scenario)
 
     @classmethod
     def load(cls, path: str | Path, scenario: Scenario) -> SpeedPolicy:

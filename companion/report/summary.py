@@ -1,11 +1,14 @@
 """What a flight earned, next to what the policy should have earned (SPEC.md, "From the air").
 
-The realized gain is the reward per slot as flown: Ω + w1·d − w2·m_a in each slot on the route (d
-counted by the IoT collector), 0 in the depleted slot and every slot away, over all slots from the
-first decision to the end. The model's z stands for the whole time away; in the air that also holds
-the transit, so the policy's exact gain is recomputed with the measured time away in place of z
-(`expected_gain_as_flown`). A charge in the model takes 1 + z slots (the depleted slot, then CH(g)
-for z slots on average), so z as flown = mean slots away per charge − 1 (at least 1).
+The realized gain is the reward per slot as flown (`companion.report.cycles`: Ω + w1·d − w2·m_a in
+each slot decided on the route, d counted by the IoT collector, 0 in the depleted slot and every
+slot away) over all slots from the first decision to the end, with a 95 % interval from the
+complete battery cycles (`policies.study.renewal_reward`: the renewal-reward ratio, delta method).
+Beside it the prediction: `expected_gain`, the policy's exact gain in the world it is flown in, and
+`expected_gain_paper`, the paper's abstract world's. The model's z stands for the whole time away in
+the paper's world; `expected_gain_as_flown` recomputes that world's gain with the measured time away
+in place of z (a charge there takes 1 + z slots, so z as flown = mean slots away per charge − 1, at
+least 1).
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ from typing import Any
 
 from companion.flight.record import FlightResult, PacketCounting
 from companion.flight.speed_policy import SpeedPolicy
+from companion.report.cycles import battery_cycles, flight_span
 from policies.exact.evaluation import exact_figures
+from policies.study.renewal_reward import renewal_reward_gain
 from policies.world.scenario import Scenario
 
 
@@ -28,7 +33,10 @@ class FlightSummary:
     packets_stored: int
     packets_in_route_slots: int
     realized_gain: float
+    realized_gain_ci95: tuple[float, float] | None
+    """From the complete battery cycles; None with fewer than two."""
     expected_gain: float
+    expected_gain_paper: float
     away_slots_mean: float | None
     z_as_flown: float | None
     expected_gain_as_flown: float | None
@@ -37,30 +45,25 @@ class FlightSummary:
     setpoint_max_gap_ms: float
     setpoint_jitter_ms: float
     outcome: str
+    cycles: list[dict[str, Any]]
+    """Each battery cycle: first_slot, route_slots, away_slots, reward, packets, complete."""
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        if self.realized_gain_ci95 is not None:
+            d["realized_gain_ci95"] = list(self.realized_gain_ci95)
+        return d
 
 
 def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
               packets: PacketCounting | None) -> FlightSummary:
-    r = scenario.reward
-    reward = 0.0
-    route_slots = 0
-    packets_seen = 0
-    for record in result.records:
-        if record.kind != "route" or record.speed_level is None:
-            continue
-        d = packets.packets_in_slot(record.slot) if packets is not None else 0
-        packets_seen += d
-        reward += r.omega + r.w1 * d - r.w2 * scenario.uav.energy_cost[record.speed_level]
-        route_slots += 1
-    first = result.first_slot if result.first_slot is not None else 0
-    end = result.end_slot
-    if end is None:
-        end = result.records[-1].slot + 1 if result.records else first
-    slots = max(end - first, 0)
-    expected = exact_figures(scenario, policy.actions).gain
+    cycles = battery_cycles(scenario, result, packets)
+    first, end = flight_span(result)
+    slots = end - first
+    reward = sum(c.cycle.reward for c in cycles)
+    estimate = renewal_reward_gain([c.cycle for c in cycles if c.complete])
+    route_slots = sum(1 for r in result.records if r.kind == "route" and r.speed_level is not None
+                      and first <= r.slot < end)
     away_mean = statistics.fmean(result.away_slots) if result.away_slots else None
     z_flown = max(away_mean - 1.0, 1.0) if away_mean is not None else None
     as_flown = (exact_figures(scenario.with_charging_time(z_flown), policy.actions).gain
@@ -71,9 +74,11 @@ def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
         route_slots=route_slots,
         charges=result.charges,
         packets_stored=packets.stored_count() if packets is not None else 0,
-        packets_in_route_slots=packets_seen,
+        packets_in_route_slots=sum(c.cycle.packets for c in cycles),
         realized_gain=reward / slots if slots else 0.0,
-        expected_gain=expected,
+        realized_gain_ci95=estimate.ci95,
+        expected_gain=exact_figures(scenario, policy.actions).gain,
+        expected_gain_paper=exact_figures(scenario, policy.actions).gain,
         away_slots_mean=away_mean,
         z_as_flown=z_flown,
         expected_gain_as_flown=as_flown,
@@ -82,14 +87,27 @@ def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
         setpoint_max_gap_ms=stream.max_gap_ms if stream else 0.0,
         setpoint_jitter_ms=stream.jitter_ms if stream else 0.0,
         outcome=result.outcome,
+        cycles=[c.to_dict() for c in cycles],
     )
 
 
 def table(summary: FlightSummary) -> str:
-    """The summary as an aligned two-column table for a terminal."""
+    """The summary as an aligned two-column table for a terminal, then one line per battery cycle."""
     rows = []
     for key, value in summary.to_dict().items():
-        text = f"{value:.4f}" if isinstance(value, float) else ("-" if value is None else str(value))
+        if key == "cycles":
+            continue
+        if isinstance(value, float):
+            text = f"{value:.4f}"
+        elif isinstance(value, list):
+            text = "[" + ", ".join(f"{v:.4f}" for v in value) + "]"
+        else:
+            text = "-" if value is None else str(value)
         rows.append((key, text))
     width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    lines = [f"{k:<{width}}  {v}" for k, v in rows]
+    lines.append("cycle  first_slot  route_slots  away_slots  reward  packets  complete")
+    for i, c in enumerate(summary.cycles):
+        lines.append(f"{i:>5}  {c['first_slot']:>10}  {c['route_slots']:>11}  {c['away_slots']:>10}  "
+                     f"{c['reward']:>6.1f}  {c['packets']:>7}  {'yes' if c['complete'] else 'no'}")
+    return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""`companion fly` refuses bad input with one clear error naming what was wrong (exit 2), before flying."""
+"""`companion fly` and `companion demo` refuse bad input with one clear error naming what was wrong
+(exit 2), before connecting or starting anything."""
 
 from __future__ import annotations
 
@@ -43,3 +44,16 @@ def test_a_missing_policy_is_named(tmp_path: Path, capsys: pytest.CaptureFixture
     missing = tmp_path / "no-such-policy.json"
     assert main(["fly", "--scenario", "tiny", "--policy", str(missing)]) == 2
     assert str(missing) in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("policy", ["fixed:2", "fixed:x"])
+def test_a_bad_fixed_level_is_refused_before_connecting(
+        policy: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # No autopilot listens on this link: refusing takes no time, connecting would wait for one.
+    assert main(["fly", "--scenario", "tiny", "--policy", policy, "--connect", "udpin://0.0.0.0:1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("companion: error: ") and policy in err and len(err.splitlines()) == 1
+    assert main(["demo", "--scenario", "tiny", "--policy", policy, "--out", str(tmp_path / "demo")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("companion demo: error: ") and policy in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "demo" / "truth.jsonl").exists()  # the mock never started

@@ -43,3 +43,48 @@ def test_realized_gain_counts_every_slot_away_as_zero_and_z_as_flown_is_away_min
     assert summary.expected_gain_as_flown == pytest.approx(
         exact_figures(TINY.with_charging_time(2.0), policy.actions).gain)
     assert summary.setpoint_hz == 25.0 and summary.setpoint_max_gap_ms == 45.0
+
+
+def test_battery_cycles_and_the_interval_from_the_complete_ones() -> None:
+    policy = SpeedPolicy(fixed_speed(TINY, 1), TINY)
+    records = [
+        # Cycle 0: two slots decided, depleted at 12, back at 15 (3 slots away).
+        SlotRecord(10, 10.0, "route", 0, 0, 0, 12, 1), SlotRecord(11, 11.0, "route", 2, 0, 2, 10, 0),
+        SlotRecord(12, 12.0, "depleted", 3, 0, 3, 0), SlotRecord(13, 13.0, "away"),
+        SlotRecord(14, 14.0, "away"),
+        # Cycle 1: a slot without a state among the route's, depleted at 18, back at 22.
+        SlotRecord(15, 15.0, "route", 3, 0, 3, 12, 1), SlotRecord(16, 16.0, "no_state"),
+        SlotRecord(17, 17.0, "route", 1, 0, 1, 9, 1), SlotRecord(18, 18.0, "depleted", 3, 0, 3, 0),
+        *[SlotRecord(k, float(k), "away") for k in (19, 20, 21)],
+        # Cycle 2: stopped on the route, incomplete.
+        SlotRecord(22, 22.0, "route", 3, 0, 3, 12, 0),
+    ]
+    result = FlightResult("stopped:SIGINT", records, away_slots=[3, 4], charges=2, first_slot=10,
+                          end_slot=23)
+    summary = summarize(TINY, policy, result, Packets({10: 4, 11: 1, 13: 7, 15: 2, 22: 3}))
+    assert summary.cycles == [
+        {"first_slot": 10, "route_slots": 2, "away_slots": 3, "reward": 8.0 + 5.5, "packets": 5,
+         "complete": True},
+        {"first_slot": 15, "route_slots": 3, "away_slots": 4, "reward": 6.0 + 4.0, "packets": 2,
+         "complete": True},
+        {"first_slot": 22, "route_slots": 1, "away_slots": 0, "reward": 7.5, "packets": 3, "complete": False},
+    ]
+    assert summary.slots == 13 and summary.route_slots == 5
+    assert summary.realized_gain == pytest.approx(31.0 / 13)
+    # The interval from cycles 0 and 1: R = 23.5 / 12, residuals ±(13.5 − 5R), s = √2·|13.5 − 5R|,
+    # se = s / (6 √2), t(1) = 12.706205.
+    r = 23.5 / 12
+    half = 12.706205 * abs(13.5 - 5 * r) / 6
+    assert summary.realized_gain_ci95 == pytest.approx((r - half, r + half), abs=1e-5)
+    assert summary.to_dict()["realized_gain_ci95"] == pytest.approx([r - half, r + half], abs=1e-5)
+
+
+def test_a_flight_that_ends_away_leaves_its_last_cycle_incomplete() -> None:
+    policy = SpeedPolicy(fixed_speed(TINY, 0), TINY)
+    records = [SlotRecord(0, 0.0, "route", 0, 0, 0, 12, 0), SlotRecord(1, 1.0, "depleted", 1, 0, 1, 0),
+               SlotRecord(2, 2.0, "away")]
+    result = FlightResult("stopped:SIGTERM", records, away_slots=[], charges=0, first_slot=0, end_slot=3)
+    summary = summarize(TINY, policy, result, Packets({0: 2}))
+    assert summary.cycles == [{"first_slot": 0, "route_slots": 1, "away_slots": 2, "reward": 6.5,
+                               "packets": 2, "complete": False}]
+    assert summary.realized_gain_ci95 is None

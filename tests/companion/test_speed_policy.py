@@ -50,3 +50,25 @@ def test_a_damaged_table_is_refused(artifact: Path, tmp_path: Path) -> None:
         SpeedPolicy.load(table, TINY)
     with pytest.raises(PolicyLoadError, match="speed levels"):
         SpeedPolicy(np.full((TINY.G, TINY.E + 1), 7), TINY)
+
+
+def test_fixed_level_flies_one_speed_everywhere() -> None:
+    policy = SpeedPolicy.from_argument("fixed:1", TINY)
+    assert policy.source == "fixed:1"
+    assert np.array_equal(policy.actions, fixed_speed(TINY, 1))
+    assert {policy.speed_level(g, e) for g in range(TINY.G) for e in range(1, TINY.E + 1)} == {1}
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("fixed:2", r"fixed:2: speed level outside 0\.\.1 \(scenario tiny: speeds_mps \[5\.0, 10\.0\]\)"),
+    ("fixed:-1", r"fixed:-1: expected fixed:LEVEL"),
+    ("fixed:", r"fixed:: expected fixed:LEVEL"),
+    ("fixed:fast", r"fixed:fast: expected fixed:LEVEL with LEVEL a speed level 0\.\.1"),
+])
+def test_a_bad_fixed_level_is_refused_naming_it(text: str, message: str) -> None:
+    with pytest.raises(PolicyLoadError, match=message):
+        SpeedPolicy.from_argument(text, TINY)
+
+
+def test_anything_else_is_a_policy_file(artifact: Path) -> None:
+    assert SpeedPolicy.from_argument(str(artifact), TINY).speed_level(3, 5) == 0
