@@ -10,7 +10,8 @@ boundary which table to fly (`companion.flight.mission.Replanning`). Around that
   estimator leaves the slot out: a broker outage must not read as zero packets);
 - **re-planning**: when a charge begins, once the last route slots have settled, and (with
   `replan_every_slots`) every that many route slots, a snapshot of the estimator goes to a worker
-  thread (`asyncio.to_thread`) that solves the believed world exactly (`policies.adapt.replan`); the
+  process (`companion.adapt.worker`: a thread would hold the GIL against the setpoint stream) that
+  solves the believed world exactly (`policies.adapt.replan`); the
   slot loop and the setpoint stream never wait for it. The new table takes over at the first slot
   boundary after it is ready, with a `policy_update` event (QoS 1) carrying the estimates, their
   intervals and the predicted gain;
@@ -30,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from companion.adapt.estimate_store import EstimateStore
+from companion.adapt.worker import ReplanWorker, WorkerKind
 from companion.flight.record import Reporting
 from companion.flight.speed_policy import SpeedPolicy
 from policies.adapt import DEFAULT_RULE, Plan, Rule, replan
@@ -68,7 +70,8 @@ class AdaptConfig:
     replan_every_slots: int | None = None
     """Also re-plan every this many route slots (None: at each charge only)."""
     seed: int = 0
-    """Seed of posterior sampling."""
+    """Seed of posterior sampling (re-plan n draws with seed + n)."""
+    worker: WorkerKind = "process"
     settle_wall_s: float = SETTLE_WALL_S
 
 
@@ -104,6 +107,8 @@ class Learning:
         self._ready: tuple[Plan, str] | None = None
         self._task: asyncio.Task[None] | None = None
         self._route_slots = 0
+        self.worker = ReplanWorker(config.worker)
+        self._replans = 0
         self.final_plan: Plan | None = None
         """The last plan made, adopted or not (one made at the last charge is never flown here)."""
 
@@ -132,9 +137,11 @@ class Learning:
         return plan
 
     def attach(self, write: Callable[[dict[str, Any]], None]) -> None:
-        """The mission's slot-log writer; the packets lines go through it (and come back to `observe`)."""
+        """The mission's slot-log writer; the packets lines go through it (and come back to `observe`).
+        Starts the re-plan worker: before the flight, not during it."""
         self.estimator.new_flight()
         self._write = write
+        self.worker.start()
 
     async def finish(self, wall_s_per_slot: float) -> None:
         """The flight is over: let the last slots settle, log their packets, save the statistics."""
@@ -146,6 +153,7 @@ class Learning:
             self._emit(float("inf"))
         if self.store is not None:
             await asyncio.to_thread(self.store.save, self.scenario.name, self.estimator.state())
+        await asyncio.to_thread(self.worker.close)
 
     # -- during the flight ---------------------------------------------------------------------------
     def observe(self, line: dict[str, Any]) -> None:
@@ -187,8 +195,9 @@ class Learning:
             self._emit(time.monotonic())
         snapshot = self.estimator.snapshot()
         try:
-            plan = await asyncio.to_thread(replan, self.scenario, snapshot, self.config.rule, rng=self.rng,
-                                           learn_energy=self.config.learn_energy)
+            self._replans += 1
+            plan = await self.worker.replan(self.scenario, snapshot, self.config.rule,
+                                            self.config.seed + self._replans, self.config.learn_energy)
             if self.store is not None:
                 await asyncio.to_thread(self.store.save, self.scenario.name, snapshot.state())
         except Exception:  # a failed re-plan leaves the current table flying

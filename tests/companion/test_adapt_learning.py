@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from companion.adapt import AdaptConfig, EstimateStore, Learning
+from companion.adapt.worker import WorkerKind
 from companion.flight.speed_policy import SpeedPolicy
 from policies.adapt import exact_gain, rotated_rates, solve_optimum
 from policies.cli import main as policies_main
@@ -47,10 +48,11 @@ def route(slot: int, g: int, energy: int, level: int) -> dict[str, Any]:
             "cross_m": 0.1, "faults": []}
 
 
-def make(tmp_path: Path, packets: Packets, events: Events) -> tuple[Learning, list[dict[str, Any]]]:
+def make(tmp_path: Path, packets: Packets, events: Events, worker: WorkerKind = "thread"
+         ) -> tuple[Learning, list[dict[str, Any]]]:
     tiny = load("tiny")
     prior = rotated_rates(tiny)  # believes p = (0.6, 0.05): wrong
-    learning = Learning(prior, AdaptConfig(settle_wall_s=0.0),
+    learning = Learning(prior, AdaptConfig(settle_wall_s=0.0, worker=worker),
                         SpeedPolicy(np.zeros((prior.G, prior.E + 1), dtype=np.int64), prior), events, packets,
                         EstimateStore(tmp_path / "store.sqlite"))
     log: list[dict[str, Any]] = []
@@ -107,6 +109,7 @@ async def test_learns_replans_and_adopts_at_a_slot_boundary(tmp_path: Path) -> N
     # Every route slot got its packets record, complete.
     counted = [r for r in log if r["kind"] == "packets"]
     assert len(counted) == 10 * 12 and all(r["complete"] for r in counted)
+    learning.worker.close()
 
 
 async def test_a_reconnection_marks_the_slots_in_between_incomplete(tmp_path: Path) -> None:
@@ -122,17 +125,19 @@ async def test_a_reconnection_marks_the_slots_in_between_incomplete(tmp_path: Pa
     learning.at_slot(4)
     assert [r["complete"] for r in log] == [False, True, False, True]
     assert learning.estimator.estimates().excluded["packets_incomplete"] == 2
+    learning.worker.close()
 
 
 async def test_a_restart_goes_on_learning_and_calibrate_reproduces_it(tmp_path: Path) -> None:
     packets, events = Packets(), Events()
-    learning, log = make(tmp_path, packets, events)
+    learning, log = make(tmp_path, packets, events, worker="process")  # as in flight
     write = learning._write
     rng = np.random.default_rng(2)
     k = await fly_cycle(learning, packets, write, 0, (0.05, 0.6), rng)
     await fly_cycle(learning, packets, write, k, (0.05, 0.6), rng)
     await learning.finish(0.0)
     online = learning.estimator.estimates()
+    assert learning.updates and learning.final_plan is not None  # re-planned in the worker process
     again, _ = make(tmp_path, Packets(), Events())
     again.restore()
     assert again.restored and again.estimator.estimates() == online
