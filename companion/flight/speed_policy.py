@@ -1,9 +1,9 @@
-"""The policy the companion flies: a table `actions[g, e]` of speed levels, numpy only.
+"""The policy the companion flies: `policies.artifacts.table_policy.TablePolicy`, looked up fast.
 
-Loaded from a policy artifact directory (`policies.artifacts.artifact`) or from a table export
-(`policies export ART --format table --out FILE.json`, read by `policies.artifacts.table_policy`); either is
-refused when it was made for another scenario, with a message saying what differs. `fixed:LEVEL`
-is the baseline that flies speed level LEVEL everywhere (an A/B against a learned policy).
+Loaded from a policy artifact directory or from a table export (`policies export ART --format table
+--out FILE.json`), both read by `TablePolicy.load`; either is refused when it was made for another
+scenario, with a message saying what differs. `fixed:LEVEL` is the baseline that flies speed level
+LEVEL everywhere (an A/B against a learned policy).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.artifacts.table_policy import TableError, TablePolicy, checked_actions
+from policies.exact.baselines import fixed_speed
 from policies.world.scenario import Scenario
 
 FIXED_PREFIX = "fixed:"
@@ -23,20 +25,28 @@ class PolicyLoadError(ValueError):
 
 
 class SpeedPolicy:
-    def __init__(self, actions: NDArray[np.int64], scenario: Scenario, source: str = "<memory>") -> None:
-        expected = (scenario.G, scenario.E + 1)
-        if actions.shape != expected:
-            raise PolicyLoadError(f"{source}: actions have shape {actions.shape}, scenario needs {expected}")
-        if actions[:, 1:].min() < 0 or actions[:, 1:].max() >= scenario.A:
-            raise PolicyLoadError(f"{source}: speed levels outside 0..{scenario.A - 1}")
-        self.actions = actions.astype(np.int64)
-        # Plain nested lists: indexing them is faster than numpy scalar indexing on the hot path.
-        self._table: list[list[int]] = self.actions.tolist()
-        self.source = source
+    """A `TablePolicy` with the slot loop's lookup: unchecked, on plain lists (faster than numpy
+    scalar indexing on the hot path). The loop asks only for e ≥ 1, g in range."""
+
+    def __init__(self, actions: NDArray[np.int64] | TablePolicy, scenario: Scenario, source: str = "<memory>"
+                 ) -> None:
+        if isinstance(actions, TablePolicy):
+            self.table = actions
+        else:
+            try:
+                self.table = TablePolicy(checked_actions(actions, scenario, source), scenario, source=source)
+            except TableError as exc:
+                raise PolicyLoadError(str(exc)) from None
+        self.source = self.table.source
+        self._levels: list[list[int]] = self.table.actions.tolist()
+
+    @property
+    def actions(self) -> NDArray[np.int64]:
+        return self.table.actions
 
     def speed_level(self, global_location: int, energy: int) -> int:
         """The level to fly from (g, e), e ≥ 1."""
-        return self._table[global_location][energy]
+        return self._levels[global_location][energy]
 
     @classmethod
     def fixed(cls, scenario: Scenario, level: int) -> SpeedPolicy:
@@ -44,8 +54,6 @@ class SpeedPolicy:
         if not 0 <= level < scenario.A:
             raise PolicyLoadError(f"{FIXED_PREFIX}{level}: speed level outside 0..{scenario.A - 1} "
                                   f"(scenario {scenario.name}: speeds_mps {list(scenario.uav.speeds_mps)})")
-        from policies.exact.baselines import fixed_speed
-
         return cls(fixed_speed(scenario, level), scenario, f"{FIXED_PREFIX}{level}")
 
     @classmethod
@@ -61,19 +69,7 @@ class SpeedPolicy:
 
     @classmethod
     def load(cls, path: str | Path, scenario: Scenario) -> SpeedPolicy:
-        p = Path(path)
-        if p.is_dir():
-            from policies.artifacts.artifact import ArtifactError, read_artifact
-
-            try:
-                artifact = read_artifact(p, scenario)
-            except ArtifactError as exc:
-                raise PolicyLoadError(f"{p}: {exc}") from None
-            return cls(np.asarray(artifact.actions), scenario, str(p))
-        from policies.artifacts.table_policy import TableError, TablePolicy
-
         try:
-            table = TablePolicy.load(p, scenario)
+            return cls(TablePolicy.load(path, scenario), scenario)
         except TableError as exc:
             raise PolicyLoadError(str(exc)) from None
-        return cls(np.asarray(table.actions), scenario, str(p))

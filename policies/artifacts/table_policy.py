@@ -1,9 +1,12 @@
-"""A learned policy flown from its table export, with numpy alone (no torch on the companion).
+"""A policy as the table `actions[g, e]` of speed levels, with numpy alone (no torch on the companion).
 
     policy = TablePolicy.load("paper-d3ql-average.json", scenario)   # refuses a table for another world
-    level = policy.decide(g, e)                                       # speed level at (g, e), e ≥ 1
+    policy = TablePolicy.load("artifacts/paper-d3ql-average", scenario)  # the same from an artifact
+    level = policy.speed_level(g, e)                                  # speed level at (g, e), e ≥ 1
 
-Loading checks, and refuses with a `TableError` that says what differs:
+The one reader of both documents a policy comes in: an artifact directory
+(`policies.artifacts.artifact`, checked there) or a table export (`policies.artifacts.table`).
+Loading a table export checks, and refuses with a `TableError` that says what differs:
 - the format and its version (`fast-or-slow/policy-table`, 1);
 - the table's checksum (`actions_sha256`, the SHA-256 of the compact JSON of `actions`);
 - that the scenario it records matches its `scenario_fingerprint`;
@@ -22,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from policies.artifacts.artifact import scenario_differences
+from policies.artifacts.artifact import ArtifactError, read_artifact, scenario_differences
 from policies.artifacts.table import TABLE_FORMAT, TABLE_FORMAT_VERSION, actions_checksum
 from policies.io.bounded_read import InputFileError, read_json_document
 from policies.world.scenario import Scenario, ScenarioError, from_dict
@@ -46,6 +49,24 @@ def _check_levels(actions: Any, source: str) -> None:
                                  "integer speed level")
 
 
+def checked_actions(actions: Any, scenario: Scenario, source: str) -> NDArray[np.int64]:
+    """`actions` as a read-only int64 table of shape (G, E+1) holding speed levels, or `TableError`."""
+    shape = (scenario.G, scenario.E + 1)
+    ragged = isinstance(actions, list) and any(not isinstance(row, list) or len(row) != shape[1] for row in actions)
+    if isinstance(actions, list) and (len(actions) != shape[0] or ragged):
+        raise TableError(f"{source}: actions: expected shape {shape} (G, E+1)")
+    try:
+        table = np.array(actions, dtype=np.int64)
+    except (TypeError, ValueError, OverflowError):
+        raise TableError(f"{source}: actions: expected a (G, E+1) table of integers") from None
+    if table.shape != shape:
+        raise TableError(f"{source}: actions: expected shape {shape} (G, E+1), got {table.shape}")
+    if table[:, 1:].min() < 0 or table[:, 1:].max() >= scenario.A:
+        raise TableError(f"{source}: actions: speed levels must be in 0..{scenario.A - 1}")
+    table.setflags(write=False)
+    return table
+
+
 @dataclass(frozen=True)
 class TablePolicy:
     """The greedy speed level of every state of one scenario, `actions[g, e]`."""
@@ -53,13 +74,24 @@ class TablePolicy:
     actions: NDArray[np.int64]
     """Shape (G, E+1); entry e = 0 unused (the depleted slot takes no decision)."""
     scenario: Scenario
-    algorithm: str
-    objective: str
+    algorithm: str = ""
+    objective: str = ""
+    source: str = "<memory>"
+    """Where the table was read from."""
 
     @classmethod
     def load(cls, path: str | Path, scenario: Scenario | None = None) -> TablePolicy:
-        """Read and check a table export; with `scenario`, refuse it unless made for that world."""
+        """Read and check an artifact directory or a table export; with `scenario`, refuse it unless
+        made for that world."""
         where = Path(path)
+        if where.is_dir():
+            try:
+                artifact = read_artifact(where, scenario)
+            except ArtifactError as exc:
+                raise TableError(str(exc)) from None
+            assert artifact.scenario is not None
+            return cls(checked_actions(artifact.actions, artifact.scenario, str(where)), artifact.scenario,
+                       artifact.algorithm, artifact.objective, str(where))
         if not where.exists():
             raise TableError(f"{where}: no such policy table")
         try:
@@ -96,17 +128,10 @@ class TablePolicy:
             if differences:
                 joined = "; ".join(d.replace(": artifact ", ": table ") for d in differences)
                 raise TableError(f"{source}: made for another scenario: {joined}")
-        shape = (made_for.G, made_for.E + 1)
-        rows = doc["actions"]
-        if len(rows) != shape[0] or any(len(row) != shape[1] for row in rows):
-            raise TableError(f"{source}: actions: expected shape {shape} (G, E+1)")
-        actions = np.asarray(rows, dtype=np.int64)
-        if actions.min() < 0 or actions.max() >= made_for.A:
-            raise TableError(f"{source}: actions: speed levels must be in 0..{made_for.A - 1}")
-        actions.setflags(write=False)
-        return cls(actions, made_for, str(doc.get("algorithm", "")), str(doc.get("objective", "")))
+        actions = checked_actions(doc["actions"], made_for, source)
+        return cls(actions, made_for, str(doc.get("algorithm", "")), str(doc.get("objective", "")), source)
 
-    def decide(self, g: int, e: int) -> int:
+    def speed_level(self, g: int, e: int) -> int:
         """The speed level at global location `g` with energy `e` (1 ≤ e ≤ E)."""
         sc = self.scenario
         if not 0 <= g < sc.G:
@@ -115,8 +140,8 @@ class TablePolicy:
             raise ValueError(f"energy e = {e} takes no decision (decisions are made for 1 ≤ e ≤ {sc.E})")
         return int(self.actions[g, e])
 
-    def decide_cell(self, cell: int, location: int, energy: int) -> int:
+    def speed_level_in_cell(self, cell: int, location: int, energy: int) -> int:
         """The same, from the paper's (c, l, e)."""
         if not 0 <= location < self.scenario.L:
             raise ValueError(f"location l = {location} is outside 0..{self.scenario.L - 1}")
-        return self.decide(cell * self.scenario.L + location, energy)
+        return self.speed_level(cell * self.scenario.L + location, energy)

@@ -43,8 +43,8 @@ def test_table_round_trip_with_numpy_alone(artifact, tmp_path, tiny):
     policy = TablePolicy.load(out, tiny)
     actions = read_artifact(artifact, tiny).actions
     assert np.array_equal(policy.actions, actions)
-    assert all(policy.decide(g, e) == actions[g, e] for g in range(tiny.G) for e in range(1, tiny.E + 1))
-    assert policy.decide_cell(1, 2, 5) == actions[1 * tiny.L + 2, 5]
+    assert all(policy.speed_level(g, e) == actions[g, e] for g in range(tiny.G) for e in range(1, tiny.E + 1))
+    assert policy.speed_level_in_cell(1, 2, 5) == actions[1 * tiny.L + 2, 5]
     assert (policy.algorithm, policy.objective) == ("d3ql", "discounted")
 
 
@@ -125,9 +125,9 @@ def test_decide_refuses_states_without_a_decision(artifact, tmp_path, tiny):
     export(artifact, "table", out)
     policy = TablePolicy.load(out)
     with pytest.raises(ValueError, match="e = 0 takes no decision"):
-        policy.decide(0, 0)
+        policy.speed_level(0, 0)
     with pytest.raises(ValueError, match=f"g = {tiny.G} is outside"):
-        policy.decide(tiny.G, 1)
+        policy.speed_level(tiny.G, 1)
 
 
 def test_export_refuses_an_artifact_for_another_world(artifact, tmp_path, capsys, tiny):
