@@ -2,3 +2,7 @@
 
 Run it with `sitl-mock` (sitl_mock.cli); docs/sitl_mock.md states its behaviour and log schema.
 """
+
+from sitl_mock.autopilot import Autopilot, MockConfig
+
+__all__ = ["Autopilot", "MockConfig"]

@@ -1,0 +1,16 @@
+"""The autopilot as the companion sees it: one narrow interface (`Vehicle`), its MAVSDK
+implementation, and the autopilot's clock."""
+
+from companion.vehicle.clock import AutopilotClock
+from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, Vehicle, VehicleError
+from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
+
+__all__ = [
+    "AutopilotClock",
+    "FlightMode",
+    "MavsdkVehicle",
+    "Setpoint",
+    "Telemetry",
+    "Vehicle",
+    "VehicleError",
+]

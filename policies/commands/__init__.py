@@ -18,6 +18,8 @@ class CommandError(ValueError):
     """Bad command-line input that no other error names; the message says what would be right."""
 
 
+__all__ = ["SCENARIO_HELP", "CommandError", "Subparsers", "emit", "load_scenario"]
+
 SCENARIO_HELP = "a scenario file, or the name of a shipped scenario (paper, tiny)"
 
 

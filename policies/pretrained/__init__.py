@@ -1,12 +1,14 @@
 """Policies shipped with the package: artifact directories `<scenario>-<algorithm>-<objective>/`.
 
-Each is a policy artifact (`policies.artifact`), read with `read_artifact(path(...), scenario)`
+Each is a policy artifact (`policies.artifacts.artifact`), read with `read_artifact(path(...), scenario)`
 so that it is refused for any other world.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+__all__ = ["PRETRAINED_DIR", "available", "path"]
 
 PRETRAINED_DIR = Path(__file__).resolve().parent
 
