@@ -52,7 +52,8 @@ def _check_levels(actions: Any, source: str) -> None:
 def checked_actions(actions: Any, scenario: Scenario, source: str) -> NDArray[np.int64]:
     """`actions` as a read-only int64 table of shape (G, E+1) holding speed levels, or `TableError`."""
     shape = (scenario.G, scenario.E + 1)
-    ragged = isinstance(actions, list) and any(not isinstance(row, list) or len(row) != shape[1] for row in actions)
+    ragged = isinstance(actions, list) and any(
+        not isinstance(row, list) or len(row) != shape[1] for row in actions)
     if isinstance(actions, list) and (len(actions) != shape[0] or ragged):
         raise TableError(f"{source}: actions: expected shape {shape} (G, E+1)")
     try:
