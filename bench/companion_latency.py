@@ -66,8 +66,11 @@ def bench_decisions(scenario: Scenario, runs: int, calls: int) -> dict[str, tupl
             along = (i * 0.37) % route.length_m
             north, east = route.point_at(along)
             fraction = 0.3 + 0.7 * ((i * 0.013) % 1.0)
-            t = Telemetry(i * 0.05, north, east, -scenario.flight.altitude_m, 5.0, 0.0, 0.0, fraction, 2e-4,
-                          FlightMode.OFFBOARD, True, True, time.monotonic())
+            t = Telemetry(autopilot_time_s=i * 0.05, north_m=north, east_m=east,
+                          down_m=-scenario.flight.altitude_m, velocity_north_mps=5.0, velocity_east_mps=0.0,
+                          velocity_down_mps=0.0, battery_fraction=fraction, battery_resolution=2e-4,
+                          flight_mode=FlightMode.OFFBOARD, armed=True, in_air=True,
+                          received_wall_s=time.monotonic())
             t0 = time.perf_counter_ns()
             state = mapper.read(t, time.monotonic()).state
             assert state is not None

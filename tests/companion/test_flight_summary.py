@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from builders import away_slot, depleted_slot, no_state_slot, route_slot
 
-from companion.flight.record import FlightResult, SlotRecord
+from companion.flight.record import FlightResult
 from companion.flight.setpoint_stream import StreamFigures
 from companion.flight.speed_policy import SpeedPolicy
 from companion.report.summary import summarize
@@ -28,9 +29,9 @@ class Packets:
 
 def test_realized_gain_counts_every_slot_away_as_zero_and_z_as_flown_is_away_minus_one() -> None:
     policy = SpeedPolicy(fixed_speed(TINY, 1), TINY)
-    records = [SlotRecord(10, 10.0, "route", 0, 0, 0, 12, 1), SlotRecord(11, 11.0, "route", 2, 0, 2, 10, 0),
-               SlotRecord(12, 12.0, "depleted", 3, 0, 3, 0), SlotRecord(13, 13.0, "away"),
-               SlotRecord(14, 14.0, "away")]
+    records = [route_slot(TINY, 10, g=0, energy=12, level=1), route_slot(TINY, 11, g=2, energy=10, level=0),
+               depleted_slot(TINY, 12, g=3), away_slot(13),
+               away_slot(14)]
     result = FlightResult("done", records, away_slots=[3], charges=1, first_slot=10, end_slot=15,
                           stream=StreamFigures(100, 25.0, 25.0, 45.0, 1.0))
     summary = summarize(TINY, policy, result, Packets({10: 4, 11: 1, 13: 7}))
@@ -49,15 +50,15 @@ def test_battery_cycles_and_the_interval_from_the_complete_ones() -> None:
     policy = SpeedPolicy(fixed_speed(TINY, 1), TINY)
     records = [
         # Cycle 0: two slots decided, depleted at 12, back at 15 (3 slots away).
-        SlotRecord(10, 10.0, "route", 0, 0, 0, 12, 1), SlotRecord(11, 11.0, "route", 2, 0, 2, 10, 0),
-        SlotRecord(12, 12.0, "depleted", 3, 0, 3, 0), SlotRecord(13, 13.0, "away"),
-        SlotRecord(14, 14.0, "away"),
+        route_slot(TINY, 10, g=0, energy=12, level=1), route_slot(TINY, 11, g=2, energy=10, level=0),
+        depleted_slot(TINY, 12, g=3), away_slot(13),
+        away_slot(14),
         # Cycle 1: a slot without a state among the route's, depleted at 18, back at 22.
-        SlotRecord(15, 15.0, "route", 3, 0, 3, 12, 1), SlotRecord(16, 16.0, "no_state"),
-        SlotRecord(17, 17.0, "route", 1, 0, 1, 9, 1), SlotRecord(18, 18.0, "depleted", 3, 0, 3, 0),
-        *[SlotRecord(k, float(k), "away") for k in (19, 20, 21)],
+        route_slot(TINY, 15, g=3, energy=12, level=1), no_state_slot(16),
+        route_slot(TINY, 17, g=1, energy=9, level=1), depleted_slot(TINY, 18, g=3),
+        *[away_slot(k) for k in (19, 20, 21)],
         # Cycle 2: stopped on the route, incomplete.
-        SlotRecord(22, 22.0, "route", 3, 0, 3, 12, 0),
+        route_slot(TINY, 22, g=3, energy=12, level=0),
     ]
     result = FlightResult("stopped:SIGINT", records, away_slots=[3, 4], charges=2, first_slot=10,
                           end_slot=23)
@@ -81,8 +82,8 @@ def test_battery_cycles_and_the_interval_from_the_complete_ones() -> None:
 
 def test_a_flight_that_ends_away_leaves_its_last_cycle_incomplete() -> None:
     policy = SpeedPolicy(fixed_speed(TINY, 0), TINY)
-    records = [SlotRecord(0, 0.0, "route", 0, 0, 0, 12, 0), SlotRecord(1, 1.0, "depleted", 1, 0, 1, 0),
-               SlotRecord(2, 2.0, "away")]
+    records = [route_slot(TINY, 0, g=0, energy=12, level=0), depleted_slot(TINY, 1, g=1),
+               away_slot(2)]
     result = FlightResult("stopped:SIGTERM", records, away_slots=[], charges=0, first_slot=0, end_slot=3)
     summary = summarize(TINY, policy, result, Packets({0: 2}))
     assert summary.cycles == [{"first_slot": 0, "route_slots": 1, "away_slots": 2, "reward": 6.5,

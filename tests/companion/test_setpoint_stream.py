@@ -10,6 +10,8 @@ import asyncio
 import time
 from collections.abc import AsyncIterator
 
+from builders import telemetry
+
 from companion.flight.safety import Authority
 from companion.flight.setpoint_stream import SetpointStream
 from companion.vehicle.clock import AutopilotClock
@@ -19,8 +21,7 @@ from companion.vehicle.interface import FlightMode, Setpoint, Telemetry
 class RecordingVehicle:
     def __init__(self) -> None:
         self.sent: list[float] = []
-        self.snapshot = Telemetry(0.0, 0.0, 0.0, -10.0, 0.0, 0.0, 0.0, 1.0, 2e-4, FlightMode.OFFBOARD,
-                                  True, True, time.monotonic())
+        self.snapshot = telemetry(battery_resolution=2e-4, received_wall_s=time.monotonic())
 
     async def set_velocity_ned(self, setpoint: Setpoint) -> None:
         self.sent.append(time.monotonic())

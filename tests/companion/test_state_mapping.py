@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import builders
 import pytest
 
 from companion.flight.state_mapping import StateMapper, TelemetryFault, energy_from_battery
-from companion.vehicle.interface import FlightMode, Telemetry
+from companion.vehicle.interface import Telemetry
 from policies.world.route import battery_fraction_per_unit
 from policies.world.scenario import load
 
@@ -17,12 +18,8 @@ TINY = load("tiny")  # square 10 m × 10 m, 2 cells of 4 locations of 5 m; E = 1
 
 def telemetry(north: float, east: float, battery: float | None = 1.0, t: float = 0.0,
               resolution: float = 1e-4) -> Telemetry:
-    return Telemetry(
-        autopilot_time_s=t, north_m=north, east_m=east, down_m=-10.0,
-        velocity_north_mps=0.0, velocity_east_mps=0.0, velocity_down_mps=0.0,
-        battery_fraction=battery, battery_resolution=resolution,
-        flight_mode=FlightMode.OFFBOARD, armed=True, in_air=True, received_wall_s=100.0,
-    )
+    return builders.telemetry(autopilot_time_s=t, north_m=north, east_m=east, battery_fraction=battery,
+                              battery_resolution=resolution)
 
 
 def units(e: int) -> float:
