@@ -39,6 +39,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from adaptive_vs_d3ql import d3ql_table
 
 
+ATTEMPTS = 3
+
+
 def demo(
     true: Scenario, prior_path: Path, out: Path, charges: int, speedup: float, seed: int, extra: list[str]
 ) -> dict[str, Any]:
@@ -63,11 +66,18 @@ def demo(
         "--json",
         *extra,
     ]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=3600)
-    if done.returncode != 0:
-        raise SystemExit(f"demo failed ({done.returncode}): {done.stderr[-2000:]}")
-    summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
-    return summary
+    for attempt in range(1, ATTEMPTS + 1):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=3600)
+        if done.returncode == 0:
+            summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+            summary["attempt"] = attempt
+            return summary
+        # A loaded machine can stall the setpoint stream past PX4's offboard-loss timeout (1 s of the
+        # autopilot's time: 100 ms of wall time at speedup 10): the mock's failsafe takes the vehicle.
+        last = [line for line in done.stderr.splitlines() if line.strip()][-1:]
+        print(json.dumps({"flight_failed": str(out), "attempt": attempt, "returncode": done.returncode,
+                          "why": last}), flush=True)
+    raise SystemExit(f"{out}: {ATTEMPTS} attempts failed")
 
 
 def battery_cycles(scenario: Scenario, out: Path) -> list[tuple[int, BatteryCycle]]:
