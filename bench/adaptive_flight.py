@@ -38,7 +38,6 @@ from policies.world.scenario import Scenario, load
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from adaptive_vs_d3ql import d3ql_table
 
-
 ATTEMPTS = 3
 
 
