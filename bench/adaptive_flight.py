@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sqlite3
 import subprocess
 import sys
@@ -74,7 +75,11 @@ def demo(
         # A loaded machine can stall the setpoint stream past PX4's offboard-loss timeout (1 s of the
         # autopilot's time: 100 ms of wall time at speedup 10): the mock's failsafe takes the vehicle.
         last = [line for line in done.stderr.splitlines() if line.strip()][-1:]
-        print(json.dumps({"flight_failed": str(out), "attempt": attempt, "returncode": done.returncode,
+        kept = out.with_name(f"{out.name}-failed-{attempt}")
+        shutil.rmtree(kept, ignore_errors=True)
+        out.rename(kept)  # kept for a look (the mock's truth log says when its failsafe took over)
+        out.mkdir()
+        print(json.dumps({"flight_failed": str(kept), "attempt": attempt, "returncode": done.returncode,
                           "why": last}), flush=True)
     raise SystemExit(f"{out}: {ATTEMPTS} attempts failed")
 
