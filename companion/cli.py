@@ -18,6 +18,8 @@ from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
 from companion.iot.broker import BrokerAddress, BrokerUrlError
 from companion.report.summary import table
 from companion.run import fly
+from companion.vehicle.anchor import HOME_TOLERANCE_M, PX4_SITL_HOME
+from companion.vehicle.mavsdk_vehicle import PX4_SYSTEM_ID
 from policies.world.scenario import ScenarioError, load
 
 log = logging.getLogger("companion")
@@ -42,6 +44,13 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="ground broker the stored packets are forwarded to (fastorslow/uav/<id>/data)")
     p.add_argument("--uav-id", default="uav1", help="name under fastorslow/uav/ (default uav1)")
     p.add_argument("--take-over", action="store_true", help="take over a vehicle already flying")
+    p.add_argument("--system-id", type=int, default=PX4_SYSTEM_ID, metavar="N",
+                   help="fly only the autopilot with this MAVLink system id (default 1, PX4's MAV_SYS_ID); "
+                        "other systems heartbeating on the link are ignored")
+    p.add_argument("--station", default=f"{PX4_SITL_HOME[0]},{PX4_SITL_HOME[1]}", metavar="LAT,LON",
+                   help="where the scenario's charging station is on earth; the autopilot's home must be "
+                        f"within {HOME_TOLERANCE_M:g} m of it (default PX4 SITL's home {PX4_SITL_HOME[0]},"
+                        f"{PX4_SITL_HOME[1]})")
     p.add_argument("--charges", type=int, metavar="N", help="end on the route after N charges")
     p.add_argument("--slots", type=int, metavar="N", help="end after N slots")
     p.add_argument("--speedup", type=float, metavar="K",
@@ -76,6 +85,17 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+def _lat_lon(text: str) -> tuple[float, float]:
+    lat_text, _, lon_text = text.partition(",")
+    try:
+        lat, lon = float(lat_text), float(lon_text)
+    except ValueError:
+        raise ValueError(f"--station {text!r}: expected LAT,LON in degrees (47.397742,8.545594)") from None
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise ValueError(f"--station {text!r}: latitude must be within ±90°, longitude within ±180°")
+    return lat, lon
+
+
 def _fly(args: argparse.Namespace) -> int:
     try:
         scenario = load(args.scenario)
@@ -93,18 +113,22 @@ def _fly(args: argparse.Namespace) -> int:
                 BrokerAddress.parse(url)
         if args.ground_mqtt is not None and args.mqtt is None:
             raise BrokerUrlError("--ground-mqtt needs --mqtt (the packets are collected there first)")
-    except (ScenarioError, PolicyLoadError, BrokerUrlError, AdaptOptionError) as exc:
+        if not 1 <= args.system_id <= 255:
+            raise ValueError(f"--system-id {args.system_id}: expected a MAVLink system id, 1 to 255")
+        station = _lat_lon(args.station)
+    except (ScenarioError, PolicyLoadError, BrokerUrlError, AdaptOptionError, ValueError) as exc:
         print(f"companion: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
-                          max_slots=args.slots, speedup=args.speedup, slot_log=args.slot_log)
+                          max_slots=args.slots, speedup=args.speedup, slot_log=args.slot_log,
+                          station_lat_lon=station, system_id=args.system_id)
     summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
                               keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt,
                               adapt=adapt))
     print(table(summary))
     if args.json:
         print(json.dumps(summary.to_dict()), flush=True)
-    if summary.outcome == "pilot_takeover":
+    if summary.outcome in ("pilot_takeover", "disarmed"):
         return EXIT_TAKEOVER
     if summary.outcome.startswith("vehicle_error") or summary.outcome in ("telemetry_lost", "position_jump"):
         return EXIT_VEHICLE

@@ -48,7 +48,7 @@ def learning_for(config: FlightConfig, adapt: AdaptConfig, iot: MqttServices) ->
 async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, adapt: AdaptConfig | None = None
                       ) -> Mission:
     """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome."""
-    vehicle = MavsdkVehicle()
+    vehicle = MavsdkVehicle(config.system_id)
     learning = learning_for(config, adapt, iot) if adapt is not None else None
     mission = Mission(config, vehicle, iot.reporter, iot.collector, learning)
     on_stop_signals(mission.stop)

@@ -19,6 +19,7 @@ from companion.flight.safety import Authority
 from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.state_mapping import StateMapper
 from companion.flight.steering import Course, Steering, ToPoint
+from companion.vehicle.anchor import PX4_SITL_HOME, AnchorError, anchor, check_at_home
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import FlightMode, Telemetry, Vehicle, VehicleError
 from policies.world.scenario import Scenario
@@ -31,15 +32,27 @@ REACH_ROUTE_TIMEOUT_S = 120.0
 """Autopilot seconds allowed to fly from the takeoff point to the route."""
 ARRIVED_M = 1.0
 """Within this distance (and this speed, in m/s) of a point, at altitude, the vehicle is there."""
+ARM_TIMEOUT_S = 5.0
+"""Wall seconds for the heartbeat to show the vehicle armed once the arm command is accepted."""
+STREAM_BEFORE_OFFBOARD_S = 1.0
+"""Autopilot seconds of setpoints before asking for OFFBOARD: PX4 takes OFFBOARD only once it counts
+the stream as alive (commander's offboard check), and a request too early is refused."""
+OFFBOARD_TRIES = 3
+"""Requests for OFFBOARD before giving up; between two, another half second of setpoints."""
 
 BEFORE_OFFBOARD = {FlightMode.READY, FlightMode.HOLD, FlightMode.TAKEOFF, FlightMode.UNKNOWN}
+ARMABLE = {FlightMode.READY, FlightMode.HOLD, FlightMode.TAKEOFF}
+"""Modes to arm from; from any other (LAND, RTL, or OFFBOARD where PX4 put the vehicle after its last
+disarm, UserModeIntention::onDisarm) the companion switches to HOLD first, as a pilot would."""
 LANDED = {FlightMode.LAND, FlightMode.HOLD, FlightMode.READY}
 
 
 class Manoeuvres:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, clock: AutopilotClock, authority: Authority,
-                 steering: Steering, stream: SetpointStream, reporting: Reporting) -> None:
+                 steering: Steering, stream: SetpointStream, reporting: Reporting,
+                 station_lat_lon: tuple[float, float] = PX4_SITL_HOME) -> None:
         self.scenario = scenario
+        self.station_lat_lon = station_lat_lon
         self.vehicle = vehicle
         self.clock = clock
         self.authority = authority
@@ -70,14 +83,20 @@ class Manoeuvres:
         await self.vehicle.wait_healthy()
         await self.wait_for(lambda t: math.isfinite(t.autopilot_time_s), timeout_s=10.0, what="telemetry")
         await self.wait_for(lambda _: self.clock.started, timeout_s=10.0, what="the autopilot's clock")
+        await self.anchor_at_home()
         t = self.latest()
         if take_over:
             if not t.in_air:
                 raise VehicleError("--take-over: the vehicle is not flying")
             self.reporting.event("take_over", {"mode": t.flight_mode.value})
+            self.authority.flying = t.armed
         else:
             if t.in_air:
                 raise VehicleError("the vehicle is already flying; pass --take-over to take it over")
+            try:
+                check_at_home(self.scenario.flight.station_ned, t.north_m, t.east_m)
+            except AnchorError as exc:
+                raise VehicleError(f"refusing to fly: {exc}") from None
             await self.take_off()
         reading = mapper.read(self.latest(), time.monotonic())
         g = reading.state.global_location if take_over and reading.state else 0
@@ -86,10 +105,34 @@ class Manoeuvres:
         await self.fly_to(entry)
         self.reporting.event("on_route", {"g": g})
 
+    async def anchor_at_home(self) -> None:
+        """Put the scenario's station at the autopilot's home, or refuse (`companion.vehicle.anchor`)."""
+        home = await self.vehicle.home()
+        try:
+            frame = anchor(home, self.scenario.flight.station_ned, self.station_lat_lon)
+        except AnchorError as exc:
+            raise VehicleError(f"refusing to fly: {exc}") from None
+        self.vehicle.set_frame(frame)  # from now on every position reads in the scenario's frame
+        self.reporting.event("anchored", {"home_lat_deg": home.latitude_deg,
+                                          "home_lon_deg": home.longitude_deg,
+                                          "offset_north_m": round(frame.offset_north_m, 3),
+                                          "offset_east_m": round(frame.offset_east_m, 3)})
+
+    async def arm_from_the_ground(self, t: Telemetry) -> None:
+        """Arm from a mode PX4 arms in (HOLD first, if PX4 left the vehicle elsewhere), and wait until the
+        heartbeat shows it armed: from then on a disarm is someone else's."""
+        if not t.armed:
+            if t.flight_mode not in ARMABLE:
+                await self.vehicle.hold()
+            await self.vehicle.arm()
+            await self.wait_for(lambda tt: tt.armed, timeout_s=ARM_TIMEOUT_S, what="the vehicle to arm")
+        self.authority.flying = True
+
     async def take_off(self) -> None:
         altitude = self.scenario.flight.altitude_m
-        self.authority.expect(BEFORE_OFFBOARD | {self.latest().flight_mode})
-        await self.vehicle.arm()
+        t = self.latest()
+        self.authority.expect(BEFORE_OFFBOARD | {t.flight_mode})
+        await self.arm_from_the_ground(t)
         await self.vehicle.takeoff(altitude)
         self.reporting.event("takeoff", {"altitude_m": altitude})
         handover = min(TAKEOFF_HANDOVER_M, altitude - 1.0)
@@ -97,14 +140,26 @@ class Manoeuvres:
                             timeout_s=self.clock.wall_seconds(TAKEOFF_TIMEOUT_S), what="the takeoff")
 
     async def start_offboard(self, course: Course) -> None:
-        """Stream `course` and switch to OFFBOARD (PX4 takes it only once setpoints flow)."""
+        """Stream `course` for a second, then switch to OFFBOARD; a refused switch is asked again, a
+        bounded number of times, with more setpoints between."""
         before = (self.authority.expected or frozenset(BEFORE_OFFBOARD)) | {self.latest().flight_mode}
         self.authority.expect(before | {FlightMode.OFFBOARD}, settle_to={FlightMode.OFFBOARD})
         self.steering.steer(course)
-        first = self.steering.setpoint(self.latest())
-        assert first is not None  # a course always has a setpoint
-        await self.vehicle.start_offboard(first)
         self.stream.start()
+        await asyncio.sleep(self.clock.wall_seconds(STREAM_BEFORE_OFFBOARD_S))
+        for attempt in range(1, OFFBOARD_TRIES + 1):
+            first = self.steering.setpoint(self.latest())
+            if first is None:  # someone else took the vehicle meanwhile: the watcher ends the flight
+                raise VehicleError("offboard start: no course to fly (the vehicle was taken)")
+            try:
+                await self.vehicle.start_offboard(first)
+                break
+            except VehicleError as exc:
+                if attempt == OFFBOARD_TRIES:
+                    raise VehicleError(f"{exc} ({OFFBOARD_TRIES} requests refused)") from exc
+                log.warning("%s; asking again (%d of %d)", exc, attempt + 1, OFFBOARD_TRIES)
+                self.reporting.event("offboard_refused", {"attempt": attempt, "error": str(exc)})
+                await asyncio.sleep(self.clock.wall_seconds(STREAM_BEFORE_OFFBOARD_S / 2))
         await self.wait_for(lambda t: t.flight_mode is FlightMode.OFFBOARD, timeout_s=5.0, what="OFFBOARD")
         self.reporting.event("offboard", {})
 
@@ -122,26 +177,31 @@ class Manoeuvres:
         await self.wait_for(arrived, timeout_s=timeout, what="the route")
 
     async def land(self) -> None:
-        """Stop streaming and hand the last metres to PX4's LAND."""
+        """Stop streaming and hand the last metres to PX4's LAND (it disarms by itself once down)."""
         self.steering.steer(None)
+        self.authority.flying = False
         self.authority.expect(LANDED | {FlightMode.OFFBOARD}, settle_to=LANDED)
         await self.vehicle.land()
 
     async def take_off_again(self, t: Telemetry) -> None:
-        """After a battery swap: from LAND or READY back into the air."""
-        self.authority.expect(BEFORE_OFFBOARD | {FlightMode.LAND}, settle_to=BEFORE_OFFBOARD)
-        if t.flight_mode is FlightMode.LAND:
-            # PX4 does not arm in LAND; HOLD first, as a pilot would.
-            await self.vehicle.hold()
-        if not t.armed:
-            await self.vehicle.arm()
+        """After a battery swap: from the ground back into the air, whatever mode PX4 chose meanwhile."""
+        self.authority.expect(BEFORE_OFFBOARD | {t.flight_mode}, settle_to=BEFORE_OFFBOARD)
+        await self.arm_from_the_ground(t)
         await self.vehicle.takeoff(self.scenario.flight.altitude_m)
 
     async def hand_back(self, reason: str) -> None:
-        """End in the autopilot's HOLD, unless a pilot has the vehicle (then: hands off)."""
+        """End in the autopilot's HOLD if the companion was flying the vehicle in OFFBOARD. Anything else
+        stays as it is: a pilot's mode, the autopilot's own LAND, RTL or takeoff (never turned into a
+        hover), a vehicle on the ground."""
         self.steering.steer(None)
+        flying, self.authority.flying = self.authority.flying, False
         latest = self.vehicle.latest()
-        if self.authority.released or latest is None or not latest.in_air:
+        if self.authority.released or latest is None or not latest.in_air or not latest.armed:
+            return
+        # Not flying it: the companion's last command was LAND (its telemetry may not show it yet).
+        if not flying or latest.flight_mode is not FlightMode.OFFBOARD:
+            log.info("leaving the vehicle in the autopilot's %s (%s)", latest.flight_mode.value, reason)
+            self.reporting.event("left_to_autopilot", {"mode": latest.flight_mode.value, "reason": reason})
             return
         self.authority.expect(set(FlightMode), settle_to={FlightMode.HOLD})
         try:
@@ -150,7 +210,7 @@ class Manoeuvres:
         except VehicleError as exc:
             log.error("could not hand the vehicle back in HOLD: %s", exc)
 
-    async def watch_modes(self, on_takeover: Callable[[], None]) -> None:
+    async def watch_modes(self, on_takeover: Callable[[str], None]) -> None:
         """Every snapshot: feed the clock, report mode changes, and judge who has the vehicle."""
         mode: FlightMode | None = None
         async for t in self.vehicle.telemetry():
@@ -159,9 +219,9 @@ class Manoeuvres:
                 if mode is not None:
                     self.reporting.event("mode", {"from": mode.value, "to": t.flight_mode.value})
                 mode = t.flight_mode
-            takeover = self.authority.observe(t.flight_mode)
+            takeover = self.authority.observe(t.flight_mode, t.armed, t.in_air)
             if takeover is not None:
                 self.steering.steer(None)
-                self.reporting.event("pilot_takeover", {"mode": t.flight_mode.value,
-                                                        "message": takeover.describe()})
-                on_takeover()
+                self.reporting.event("disarmed" if takeover.disarmed else "pilot_takeover",
+                                     {"mode": t.flight_mode.value, "message": takeover.describe()})
+                on_takeover("disarmed" if takeover.disarmed else "pilot_takeover")

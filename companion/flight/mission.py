@@ -35,6 +35,7 @@ from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.speed_policy import SpeedPolicy
 from companion.flight.state_mapping import FlightState, StateMapper, TelemetryFault, carried_to
 from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
+from companion.vehicle.anchor import PX4_SITL_HOME
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Vehicle, VehicleError
 from policies.world.scenario import Scenario
@@ -56,6 +57,10 @@ class FlightConfig:
     speedup: float | None = None
     """Autopilot seconds per wall second, when known up front (None: measured)."""
     slot_log: Path | None = None
+    station_lat_lon: tuple[float, float] = PX4_SITL_HOME
+    """Where the scenario's station is on earth: the autopilot's home must be there."""
+    system_id: int = 1
+    """The autopilot's MAVLink system id (PX4's MAV_SYS_ID default 1): no other system is flown."""
 
 
 class Replanning(Protocol):
@@ -88,7 +93,7 @@ class Mission:
         self.steering = Steering(s, self.clock)
         self.stream = SetpointStream(vehicle, self.clock, self.authority, self.steering)
         self.manoeuvres = Manoeuvres(s, vehicle, self.clock, self.authority, self.steering, self.stream,
-                                     self.reporting)
+                                     self.reporting, config.station_lat_lon)
         self.result = FlightResult(outcome="running")
         self.flight_log = FlightLog(self.result, self.reporting, packets, config.slot_log)
         if learning is not None:
@@ -114,8 +119,7 @@ class Mission:
             self.result.outcome = self.stop_requested
             return self.result
         self.flight_log.open()
-        watcher = asyncio.create_task(self.manoeuvres.watch_modes(lambda: self._end("pilot_takeover")),
-                                      name="mode-watch")
+        watcher = asyncio.create_task(self.manoeuvres.watch_modes(self._end), name="mode-watch")
         flight = asyncio.create_task(self._fly(), name="flight")
         try:
             done, _ = await asyncio.wait({flight, self._ended}, return_when=asyncio.FIRST_COMPLETED)

@@ -17,13 +17,17 @@ from companion.vehicle.interface import FlightMode
 log = logging.getLogger(__name__)
 
 
-
 @dataclass(frozen=True)
 class Takeover:
     mode: FlightMode
     expected: frozenset[FlightMode]
+    disarmed: bool = False
+    """Disarmed while the companion flew it (not by a mode change)."""
 
     def describe(self) -> str:
+        if self.disarmed:
+            return ("vehicle disarmed while the companion flew it: a ground station, a pilot or the "
+                    "autopilot's failsafe has the vehicle")
         wanted = ", ".join(sorted(m.value for m in self.expected))
         return (f"vehicle switched to {self.mode.value} (the companion expected {wanted}): a pilot, a "
                 "ground station or the autopilot's failsafe has the vehicle")
@@ -41,6 +45,9 @@ class Authority:
         self.expected: frozenset[FlightMode] = frozenset()
         self.takeover: Takeover | None = None
         self._settle_to: frozenset[FlightMode] | None = None
+        self.flying = False
+        """The companion flies the vehicle (armed, in the air, by its commands): a disarm now is
+        someone else's doing (a ground station's force-disarm, a failsafe)."""
 
     @property
     def released(self) -> bool:
@@ -55,9 +62,19 @@ class Authority:
         self.expected = frozenset(modes)
         self._settle_to = frozenset(settle_to) if settle_to is not None else None
 
-    def observe(self, mode: FlightMode) -> Takeover | None:
-        """Judge a flight mode seen in telemetry; returns the takeover the first time one happens."""
+    def observe(self, mode: FlightMode, armed: bool = True, in_air: bool = True) -> Takeover | None:
+        """Judge a flight mode seen in telemetry; returns the takeover the first time one happens.
+
+        A vehicle disarmed on the ground is commanded by nobody: PX4 changes its mode by itself there
+        (after disarming it returns to the last mode a user chose, UserModeIntention::onDisarm), and
+        that is no takeover. A disarm while the companion flies is one."""
         if self.takeover is not None:
+            return None
+        if self.flying and not armed:
+            self.takeover = Takeover(mode, self.expected, disarmed=True)
+            log.warning("%s; the companion stops commanding", self.takeover.describe())
+            return self.takeover
+        if not armed and not in_air:
             return None
         if self._settle_to is not None and mode in self._settle_to:
             self.expected, self._settle_to = self._settle_to, None
@@ -70,7 +87,8 @@ class Authority:
 
 
 def on_stop_signals(stop: Callable[[str], None]) -> None:
-    """Call `stop(signal name)` on SIGINT and SIGTERM (the flight then hands the vehicle back in HOLD)."""
+    """Call `stop(signal name)` on SIGINT and SIGTERM (the flight then hands the vehicle back: in HOLD
+    if the companion was flying it in OFFBOARD; the autopilot's own LAND or RTL is left alone)."""
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop, sig.name)

@@ -9,7 +9,11 @@ wrong (`TelemetryFault`) and the caller applies the stated behaviour (docs/compa
   (three jumps in a row are believed: the vehicle really is there);
 - far off the route → a state is still given, flagged: guidance flies back to the route first;
 - battery unknown (None, NaN, out of [0, 1]) → the energy predicted from the model (last energy minus
-  the cost of the level flown) is used, flagged.
+  the cost of the level flown) is used, flagged;
+- battery implausible: in the air it reads more than `PLAUSIBLE_SLACK_UNITS` above that prediction
+  (a rise without a swap, or a reading that does not drain: a bad monitor, PX4 SITL's battery
+  stopping at SIM_BAT_MIN_PCT) → the prediction is used, flagged. Only a swap on the ground raises the
+  charge (the prediction is cleared after a charge).
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from policies.world.scenario import Scenario
 JUMP_SPEED_FACTOR = 3.0
 JUMP_MARGIN_M = 2.0
 JUMPS_BELIEVED_AFTER = 3
+PLAUSIBLE_SLACK_UNITS = 2
+"""Energy units a battery reading may exceed the model's prediction by, in the air, and be believed."""
 CARRY_LIMIT_S = 1.0
 """A reading is carried forward (or back) to another time only within this many autopilot seconds."""
 
@@ -36,6 +42,7 @@ class TelemetryFault(Enum):
     JUMP = "position jumped"
     OFF_ROUTE = "far off the route"
     BATTERY_UNKNOWN = "battery unknown"
+    BATTERY_IMPLAUSIBLE = "battery reads more than the flight can have left"
 
 
 @dataclass(frozen=True)
@@ -185,6 +192,10 @@ class StateMapper:
             energy = self.predicted_energy if self.predicted_energy is not None else 0
         else:
             energy = energy_from_battery(self.scenario, fraction, t.battery_resolution, self.predicted_energy)
+            predicted = self.predicted_energy
+            if t.in_air and predicted is not None and energy > predicted + PLAUSIBLE_SLACK_UNITS:
+                faults.add(TelemetryFault.BATTERY_IMPLAUSIBLE)
+                energy = predicted
         g = global_location(self.scenario, projection.along_m)
         state = FlightState(
             cell=self.scenario.cell_of(g),

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Protocol
 
+from companion.vehicle.anchor import Frame, Home
+
 
 class FlightMode(Enum):
     """PX4's modes, as far as the companion cares to tell them apart."""
@@ -51,6 +53,8 @@ class Telemetry:
     autopilot_time_s: float
     """The autopilot's clock (time since boot, in its world time: the mock's speedup shows here)."""
     north_m: float
+    """Position in the scenario's frame once `Vehicle.set_frame` anchored it (the autopilot's own
+    local frame before)."""
     east_m: float
     down_m: float
     velocity_north_mps: float
@@ -107,6 +111,14 @@ class Vehicle(Protocol):
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
         """Send one position setpoint (LOCAL_NED frame)."""
+        ...
+
+    async def home(self, timeout_s: float = 15.0) -> Home:
+        """The autopilot's home (HOME_POSITION), on earth and in its local frame."""
+        ...
+
+    def set_frame(self, frame: Frame) -> None:
+        """From now on, hand positions on (and take position setpoints) in the scenario's frame."""
         ...
 
     def telemetry(self) -> AsyncIterator[Telemetry]:

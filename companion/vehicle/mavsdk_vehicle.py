@@ -3,7 +3,9 @@
 Telemetry arrives on MAVSDK's callback thread as several streams (position and velocity, battery,
 flight mode, armed, in air); this module folds them into one `Telemetry` snapshot. The autopilot's
 clock comes from LOCAL_POSITION_NED's `time_boot_ms`, read raw through MAVSDK's MavlinkDirect plugin,
-so position and time come from the same message.
+so position and time come from the same message; HOME_POSITION comes the same way (MAVSDK's own home
+has no local x/y). Positions are handed on in the scenario's frame once `set_frame` anchored it
+(`companion.vehicle.anchor`). Only the autopilot with the pinned system id is flown.
 """
 
 from __future__ import annotations
@@ -26,8 +28,13 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode as MavsdkFlightMode
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
+from companion.vehicle.anchor import Frame, Home
+from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, VehicleError
+
+PX4_SYSTEM_ID = 1
+"""PX4's MAV_SYS_ID default."""
 
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
@@ -67,7 +74,11 @@ def route_mavsdk_logs() -> None:
 class MavsdkVehicle:
     """A PX4 (or the mock) seen through MAVSDK."""
 
-    def __init__(self) -> None:
+    def __init__(self, system_id: int = PX4_SYSTEM_ID) -> None:
+        self.system_id = system_id
+        self._frame = Frame()
+        self._home: Home | None = None
+        self._battery_source = ""
         self._mavsdk: Mavsdk | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._plugins: list[Any] = []  # destroyed before MAVSDK itself (see close)
@@ -91,9 +102,7 @@ class MavsdkVehicle:
         route_mavsdk_logs()
         self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
         await self._mavsdk.add_any_connection(url)
-        system = await self._mavsdk.first_autopilot(timeout_s)
-        if system is None:
-            raise VehicleError(f"no autopilot heartbeat on {url} within {timeout_s:g} s")
+        system = await self._pinned_autopilot(url, timeout_s)
         self._telemetry = TelemetryAsync(system)
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
@@ -101,12 +110,14 @@ class MavsdkVehicle:
         self._direct = MavlinkDirectAsync(system)
         self._plugins = [self._telemetry, self._action, self._offboard, self._param, self._direct]
         self._watch(self._follow_local_position())
+        self._watch(self._follow_home())
         self._watch(self._follow(self._telemetry.subscribe_battery(), self._on_battery))
         self._watch(self._follow(self._telemetry.subscribe_flight_mode(), self._on_mode))
         self._watch(self._follow(self._telemetry.subscribe_armed(), self._on_armed))
         self._watch(self._follow(self._telemetry.subscribe_in_air(), self._on_in_air))
         try:
             capacity = await asyncio.wait_for(self._param.get_param_float("BAT1_CAPACITY"), 3.0)
+            # PX4 ships -1 (unknown): then only battery_remaining is a charge (companion.vehicle.battery).
             self._capacity_mah = float(capacity)
         except Exception as exc:  # any failure means: read the integer percent instead
             log.info("BAT1_CAPACITY unavailable (%s); battery read from battery_remaining (1 %% steps)", exc)
@@ -116,6 +127,25 @@ class MavsdkVehicle:
             await asyncio.wait_for(self._telemetry.set_rate_battery(10.0), 3.0)
         except Exception as exc:  # the default rate still works, with the extrapolation below
             log.info("could not raise the battery rate: %s", exc)
+
+    async def _pinned_autopilot(self, url: str, timeout_s: float) -> Any:
+        """The autopilot with `system_id`; others heartbeating on the link are named and ignored."""
+        assert self._mavsdk is not None
+        deadline = time.monotonic() + timeout_s
+        ignored: set[int] = set()
+        while time.monotonic() < deadline:
+            for system in await self._mavsdk.get_systems():
+                sysid = await system.get_system_id()
+                if sysid == self.system_id and await system.has_autopilot():
+                    return system
+                if sysid not in ignored:
+                    ignored.add(sysid)
+                    log.warning("ignoring system %d on the link (flying only --system-id %d)", sysid,
+                                self.system_id)
+            await asyncio.sleep(0.1)
+        others = f" (heard system {', '.join(map(str, sorted(ignored)))})" if ignored else ""
+        raise VehicleError(f"no autopilot with system id {self.system_id} on {url} within "
+                           f"{timeout_s:g} s{others}")
 
     def _watch(self, coro: Awaitable[None]) -> None:
         self._tasks.append(asyncio.ensure_future(coro))
@@ -140,22 +170,46 @@ class MavsdkVehicle:
                 continue
             self._publish()
 
+    async def _follow_home(self) -> None:
+        async for message in self._direct.subscribe_message("HOME_POSITION"):
+            try:
+                f = json.loads(message.fields_json)
+                self._home = Home(float(f["latitude"]) / 1e7, float(f["longitude"]) / 1e7,
+                                  float(f["x"]), float(f["y"]))
+            except (ValueError, KeyError, TypeError):
+                log.warning("malformed HOME_POSITION %r", message.fields_json)
+
+    async def home(self, timeout_s: float = 15.0) -> Home:
+        """HOME_POSITION as the autopilot last sent it (PX4 sends it once it has a position)."""
+        deadline = time.monotonic() + timeout_s
+        while self._home is None:
+            if time.monotonic() > deadline:
+                raise VehicleError(f"no HOME_POSITION within {timeout_s:g} s")
+            await asyncio.sleep(0.05)
+        return self._home
+
+    def set_frame(self, frame: Frame) -> None:
+        self._frame = frame
+        if self._latest is not None:
+            self._publish()  # the newest snapshot, in the new frame
+
     def _on_battery(self, battery: Any) -> None:
-        consumed_ah = float(battery.capacity_consumed_ah)
-        percent = float(battery.remaining_percent)
-        current_a = float(battery.current_battery_a)
+        reading = read_battery(float(battery.capacity_consumed_ah), float(battery.remaining_percent),
+                               float(battery.current_battery_a), self._capacity_mah)
+        if reading.source != self._battery_source:
+            self._battery_source = reading.source
+            if reading.disagreement is not None:
+                log.warning("the battery's mAh count against BAT1_CAPACITY %.0f disagrees with its percent "
+                            "by %.1f %%: reading the percent", self._capacity_mah or 0.0,
+                            100 * reading.disagreement)
+            else:
+                log.info("battery read from %s", "the mAh count" if reading.source == "capacity" else
+                         reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
         # Stamped on arrival, not with the newest position's time: the battery and the position of
         # one autopilot tick may arrive in either order, and a tick's drain is a tenth of a unit.
         self._battery_read_s = self.clock.now() if self.clock.started else math.nan
-        self._drain_per_s = 0.0
-        if self._capacity_mah and math.isfinite(current_a) and current_a > 0:
-            self._drain_per_s = current_a / (self._capacity_mah / 1000.0 * 3600.0)
-        if self._capacity_mah and self._capacity_mah > 0 and math.isfinite(consumed_ah) and consumed_ah >= 0:
-            self._battery = (1.0 - consumed_ah * 1000.0 / self._capacity_mah, 1.0 / self._capacity_mah)
-        elif math.isfinite(percent) and percent >= 0:
-            self._battery = (percent / 100.0, 0.01)
-        else:
-            self._battery = (None, 0.01)
+        self._drain_per_s = reading.drain_per_s
+        self._battery = (reading.fraction, reading.resolution)
         self._publish()
 
     def _on_mode(self, mode: Any) -> None:
@@ -172,6 +226,7 @@ class MavsdkVehicle:
 
     def _publish(self) -> None:
         n, e, d, vn, ve, vd = self._pos
+        n, e = self._frame.to_scenario(n, e)
         fraction, resolution = self._battery
         snapshot = Telemetry(
             autopilot_time_s=self._time_s,
@@ -246,6 +301,7 @@ class MavsdkVehicle:
             raise VehicleError(f"velocity setpoint failed: {exc}") from exc
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
+        north_m, east_m = self._frame.to_local(north_m, east_m)
         await self._command(
             "position setpoint",
             self._offboard.set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg)),
