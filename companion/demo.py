@@ -181,6 +181,7 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
         "speedup": args.speedup,
         "policy": mission.policy.source,
         "plot": _plot(scenario, mock.truth, slot_log, out / "flight.png"),
+        **touchdown_charges(mock.truth),
     }
     if args.world is not None:
         extra["world"] = world.source
@@ -188,6 +189,19 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
         extra.update(adaptive_figures(world, mission.result.away_slots, mission.learning))
         extra["policy_updates_log"] = str(write_updates(mission.learning, out))
     return replace(summary), extra
+
+
+def touchdown_charges(truth: Path) -> dict[str, Any]:
+    """The true charge at each touchdown (the mock's ground truth), and the least of them: each battery
+    swap must land with PX4's LOW threshold (BAT_LOW_THR, 15 %) still unused."""
+    charges = []
+    if truth.exists():
+        for line in truth.read_text().splitlines():
+            with contextlib.suppress(ValueError):
+                record = json.loads(line)
+                if record.get("kind") == "event" and record.get("event") == "landed" and "battery" in record:
+                    charges.append(float(record["battery"]))
+    return {"touchdown_charges": charges, "touchdown_charge_min": min(charges) if charges else None}
 
 
 async def _settle(iot: MqttServices, published: int, timeout_s: float = 5.0) -> None:

@@ -297,7 +297,8 @@ class FlightController:
         elif not airborne and self._was_airborne:
             self._on_ground_since = now
             self.on_event("landed", "Landing detected", {"north": round(self.motion.north, 2),
-                                                         "east": round(self.motion.east, 2)})
+                                                         "east": round(self.motion.east, 2),
+                                                         "battery": round(self.battery.fraction, 4)})
         self._was_airborne = airborne
         reached = abs(self.motion.height - self.takeoff_height) < ARRIVED_M
         if self.mode is FlightMode.TAKEOFF and self.armed and reached:

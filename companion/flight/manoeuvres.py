@@ -146,7 +146,7 @@ class Manoeuvres:
         self.authority.expect(before | {FlightMode.OFFBOARD}, settle_to={FlightMode.OFFBOARD})
         self.steering.steer(course)
         self.stream.start()
-        await asyncio.sleep(self.clock.wall_seconds(STREAM_BEFORE_OFFBOARD_S))
+        await self.clock.sleep_until(self.clock.now() + STREAM_BEFORE_OFFBOARD_S)
         for attempt in range(1, OFFBOARD_TRIES + 1):
             first = self.steering.setpoint(self.latest())
             if first is None:  # someone else took the vehicle meanwhile: the watcher ends the flight
@@ -159,7 +159,7 @@ class Manoeuvres:
                     raise VehicleError(f"{exc} ({OFFBOARD_TRIES} requests refused)") from exc
                 log.warning("%s; asking again (%d of %d)", exc, attempt + 1, OFFBOARD_TRIES)
                 self.reporting.event("offboard_refused", {"attempt": attempt, "error": str(exc)})
-                await asyncio.sleep(self.clock.wall_seconds(STREAM_BEFORE_OFFBOARD_S / 2))
+                await self.clock.sleep_until(self.clock.now() + STREAM_BEFORE_OFFBOARD_S / 2)
         await self.wait_for(lambda t: t.flight_mode is FlightMode.OFFBOARD, timeout_s=5.0, what="OFFBOARD")
         self.reporting.event("offboard", {})
 
