@@ -24,7 +24,8 @@ def test_fly_needs_a_policy_or_adapt(capsys: pytest.CaptureFixture[str]) -> None
 @pytest.mark.parametrize(("extra", "named"), [(["--prior", "uniform"], "--prior"),
                                              (["--replan-every", "5"], "--replan-every"),
                                              (["--learn-energy"], "--learn-energy")])
-def test_learning_options_need_adapt(extra: list[str], named: str, capsys: pytest.CaptureFixture[str]) -> None:
+def test_learning_options_need_adapt(extra: list[str], named: str,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["fly", "--scenario", "tiny", "--policy", "x.json", *extra]) == 2
     assert f"{named} applies to --adapt only" in capsys.readouterr().err
 
