@@ -1,8 +1,10 @@
 """`policies experiments --out DIR [--scenario paper] [--seeds 3] [--steps 50000] [--z 5 10 ...]`.
 
 Reproduces the paper's Fig. 2, Fig. 3 and Fig. 4 (a, b, c) as PNG files and writes `report.md`
-with the paper's claims marked holds / does not hold (see `policies.study.experiments`). On `paper`
-with the defaults it trains 3 learners × 3 seeds × 6 values of z: about 5 minutes on 2 cores.
+with the paper's claims marked holds / does not hold by stated thresholds (see
+`policies.study.claims`). On `paper` with the defaults it trains 3 learners × 3 seeds × 6 values
+of z: about 16 minutes on 2 cores alone. `--rejudge` judges the claims of a run already in `--out`
+again from its results.json and rewrites report.md, without training.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ def register(subparsers: Subparsers) -> None:
                    help="mean charging times (default 5 10 15 20 25 30; the one nearest 10 makes Fig. 2, 3)")
     p.add_argument("--curve-every", type=options.integer(1, 10**9), default=1_000, metavar="STEPS",
                    help="steps between points of the learning curves")
+    p.add_argument("--rejudge", action="store_true",
+                   help="judge the claims of the run already in --out again from its results.json "
+                        "and rewrite report.md, without training")
     p.set_defaults(handler=run)
 
 
@@ -37,9 +42,14 @@ def run(args: argparse.Namespace) -> int:
     output_dir(args.out, "--out")
     if args.seeds < 1 or args.steps < 1:
         raise CommandError("--seeds and --steps must be positive")
-    results = experiments.run(args.out, scenario, seeds=range(args.seeds), steps=args.steps,
-                              z_values=args.z, curve_every=args.curve_every,
-                              log=lambda line: print(line, file=sys.stderr))
+    if args.rejudge:
+        if not (args.out / "results.json").is_file():
+            raise CommandError(f"--rejudge: {args.out / 'results.json'} does not exist")
+        results = experiments.rejudge(args.out, scenario)
+    else:
+        results = experiments.run(args.out, scenario, seeds=range(args.seeds), steps=args.steps,
+                                  z_values=args.z, curve_every=args.curve_every,
+                                  log=lambda line: print(line, file=sys.stderr))
     for claim in results["claims"]:
         print(f"{claim['verdict']:>14}: {claim['claim']} — {claim['measured']} ({claim['threshold']})")
     print(f"report: {args.out / 'report.md'}")

@@ -39,6 +39,11 @@ Choices beyond the paper, stated here so a reader can check them:
   the run.
 - Steps are environment slots: every environment of the batch advances one slot per iteration,
   charging slots included, and each counts as one step.
+- **Restarts** (`restart_every`, off by default): as in `policies.learn.qlearning`, each
+  environment can be put back at (0, E) on a staggered timer, so that the start state's chain
+  is flown again after the first battery. The restart is made at the environment's next
+  decision, after the transition it was flying has closed on its true successor, so no stored
+  transition ever ends at a state it did not reach.
 """
 
 from __future__ import annotations
@@ -269,14 +274,19 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     pending_reward = np.zeros(n)
     pending_slots = np.zeros(n, dtype=np.int64)
 
+    # Restarts at (0, E) (as in policies.learn.qlearning): due on a staggered timer, made at the
+    # environment's next decision, once the transition it was flying has closed on its true successor.
+    phase = (np.arange(n) * cfg.restart_every) // n if cfg.restart_every > 0 else np.zeros(n, dtype=np.int64)
+    restart_due = np.zeros(n, dtype=bool)
+
     checkpoints: list[Progress] = []
     started = time.perf_counter()
+    L = scenario.L
     for it in range(iterations):
         epsilon = cfg.epsilon_start + (cfg.epsilon_end - cfg.epsilon_start) * min(1.0, it / decay_iterations)
         deciding = sim.deciding()
         actions = np.zeros(n, dtype=np.int64)
         if deciding.any():
-            L = scenario.L
             inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
             close = pending[deciding]
             if close.any():
@@ -292,6 +302,11 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
                 away_periods += int(away.sum())
                 away_discount_sum += float(discount[away].sum())
                 away_span_sum += float(span[away].sum())
+            restart = restart_due & deciding
+            if restart.any():
+                sim.reset(restart)
+                restart_due &= ~restart
+                inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
             with torch.no_grad():
                 greedy = online(torch.from_numpy(inputs)).argmax(dim=1).numpy()
             explore = rng.random(len(greedy)) < epsilon
@@ -304,6 +319,8 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
         result = sim.step(actions)
         pending_reward[deciding] = result.reward[deciding]
         pending_slots += 1
+        if cfg.restart_every > 0:
+            restart_due |= (it + 1 + phase) % cfg.restart_every == 0
 
         if it >= start_iteration and buffer.size >= cfg.batch_size:
             center = experience_reward / experience_slots if cfg.center_rewards and experience_slots else 0.0

@@ -53,6 +53,8 @@ class D3QLConfig:
     """Average objective only: the discount standing in for the long-run average (see module doc)."""
     average_updates_per_iteration: int = 8
     """Average objective only: gradient steps per iteration (more replay per slot; the budget stays slots)."""
+    restart_every: int = 0
+    """Slots between restarts of each environment at (0, E), staggered, at its next decision (0: never)."""
     grad_clip: float = 10.0
     """Maximum gradient norm per step (0: no clipping)."""
     torch_threads: int = 1

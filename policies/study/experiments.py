@@ -127,6 +127,19 @@ def run(out_dir: Path, scenario: Scenario, *, seeds: Sequence[int] = (0, 1, 2), 
     return results
 
 
+def rejudge(out_dir: Path, scenario: Scenario) -> dict[str, Any]:
+    """Judge the claims of an earlier run again from its `results.json` (no training) and rewrite
+    `report.md`; a run made before `curve_z` and `curve_every` were recorded gets run()'s defaults."""
+    path = out_dir / "results.json"
+    results: dict[str, Any] = json.loads(path.read_text())
+    results.setdefault("curve_z", f"{CURVE_Z:g}")
+    results.setdefault("curve_every", 1_000)  # run()'s default
+    results["claims"] = claims(results, scenario)
+    path.write_text(json.dumps(results, indent=1) + "\n")
+    (out_dir / "report.md").write_text(report(results, scenario))
+    return results
+
+
 # --------------------------------------------------------------------------------------------
 # Plots and the report
 

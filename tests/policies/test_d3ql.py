@@ -124,3 +124,39 @@ def test_short_average_run_beats_the_discounted_optimum(tiny):
 def test_unknown_hyperparameter_is_named():
     with pytest.raises(ValueError, match="learning_rat"):
         d3ql.D3QLConfig().with_overrides(learning_rat=0.1)
+
+
+def test_restarts_are_made_at_decisions_after_the_transition_closed(tiny, monkeypatch):
+    from policies.world.simulator import BatchSimulator
+
+    restarted: list[int] = []
+    original_reset = BatchSimulator.reset
+
+    def reset(self, which=None):
+        assert which is not None and bool(np.all(self.deciding()[which]))  # only at a decision
+        restarted.append(int(np.sum(which)))
+        original_reset(self, which)
+
+    stored: list[tuple[np.ndarray, np.ndarray]] = []
+    original_add = d3ql.ReplayBuffer.add
+
+    def add(self, inputs, actions, rewards, discounts, spans, away, next_inputs):
+        stored.append((inputs.copy(), next_inputs.copy(), np.asarray(away).copy()))
+        original_add(self, inputs, actions, rewards, discounts, spans, away, next_inputs)
+
+    monkeypatch.setattr(BatchSimulator, "reset", reset)
+    monkeypatch.setattr(d3ql.ReplayBuffer, "add", add)
+    config = d3ql.D3QLConfig(n_envs=8, restart_every=25, learning_starts=100)
+    d3ql.train(tiny, 2_000, seed=0, config=config)
+    # 250 slots per environment, a restart due every 25: about 9 each, made at the next decision.
+    assert 8 * 7 <= sum(restarted) <= 8 * 10
+    # A one-slot flying transition advances by one speed level's locations and spends its cost:
+    # none of them jumps back to the start, which a restart before closing would have recorded.
+    advance = set(tiny.advance)
+    scale = np.array([max(tiny.N - 1, 1), max(tiny.L - 1, 1), tiny.E]) / 2.0
+    for inputs, next_inputs, away in stored:
+        here, there = (inputs + 1) * scale, (next_inputs + 1) * scale
+        g = np.rint(here[:, 0] * tiny.L + here[:, 1]).astype(int)
+        g_next = np.rint(there[:, 0] * tiny.L + there[:, 1]).astype(int)
+        moved = (g_next - g) % tiny.G
+        assert all(int(k) in advance for k in moved[~away])

@@ -42,3 +42,16 @@ def test_experiments_write_figures_report_and_claims(tmp_path, capsys, tiny):
         assert f"| {c['threshold']} | **{c['verdict']}** |" in report
     assert f"--scenario {world} --seeds 1 --steps 1500 --z 3 12 --curve-every 500" in report
     assert "report:" in capsys.readouterr().out
+
+    # --rejudge: the claims of the run in --out, judged again from its results.json without training.
+    # Make the fastest fixed speed the best at the shortest z by hand: that verdict flips, and the
+    # report says so.
+    top = max(int(k[len("fixed"):]) for k in results["by_z"]["3"] if k.startswith("fixed"))
+    results["by_z"]["3"][f"fixed{top}"]["gain"] = results["by_z"]["3"]["fixed0"]["gain"] + 1.0
+    (out / "results.json").write_text(json.dumps(results))
+    assert main(["experiments", "--out", str(out), "--scenario", str(world), "--rejudge"]) == 0
+    rejudged = json.loads((out / "results.json").read_text())
+    fastest = [c for c in rejudged["claims"] if c["claim"].startswith("the fastest fixed speed")]
+    assert [c["verdict"] for c in fastest] == ["holds"]
+    assert f"| {fastest[0]['threshold']} | **holds** |" in (out / "report.md").read_text()
+    assert main(["experiments", "--out", str(tmp_path / "nothing"), "--rejudge"]) == 2

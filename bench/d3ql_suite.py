@@ -1,0 +1,116 @@
+"""D3QL on a suite of generated worlds no hyperparameter was tuned on: the distribution of fractions.
+
+    .venv/bin/python bench/d3ql_suite.py [--scenarios 6] [--suite-seed 0] [--seeds 3] [--steps 50000]
+                                         [--objectives discounted average] [--six-cell] [--only NAME ...]
+                                         [--set KEY=VALUE ...] [--json FILE]
+
+The worlds are `policies.study.generated.suite(N, suite_seed)` (random cell counts, locations per
+cell, p, nodes, speed levels, costs, battery, z, γ, Ω), plus `six_cell(0)` with `--six-cell`. For
+each world and seed, D3QL trains with its defaults for `--steps` environment steps and its greedy
+policy is judged exactly: discounted mode by its start value ÷ the optimal one (the world's γ),
+average mode by its gain ÷ the optimal gain. Printed per world: the worst seed and the IQM of each
+mode, and the training speed; then the distribution of all fractions (min, quartiles, max) and the
+goal figure, **the worst seed of the worst world** (goal ≥ 0.995), with the median env steps/s.
+`--set KEY=VALUE` overrides a `D3QLConfig` field (a screening run); `--only` keeps the named worlds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from policies.exact.evaluation import exact_figures
+from policies.exact.solver import solve_average, solve_discounted
+from policies.learn import d3ql
+from policies.study.generated import six_cell, suite
+from policies.study.seed_statistics import iqm
+from policies.world.model import Model
+from policies.world.scenario import Scenario
+
+GOAL = 0.995
+
+
+def describe(sc: Scenario) -> str:
+    return (f"N={sc.N} L={sc.L} A={sc.A} k={list(sc.advance)} m={list(sc.uav.energy_cost)} E={sc.E} "
+            f"z={sc.z:g} γ={sc.gamma:g} Ω={sc.reward.omega:g} K={list(sc.iot.nodes_per_cell)} "
+            f"p={list(sc.iot.p)}")
+
+
+def run_world(sc: Scenario, seeds: int, steps: int, objectives: list[str],
+              overrides: dict[str, Any]) -> dict[str, Any]:
+    model = Model(sc)
+    best_value = exact_figures(sc, solve_discounted(model).policy).value_start
+    best_gain = solve_average(model).gain
+    row: dict[str, Any] = {"scenario": sc.to_dict()}
+    for objective in objectives:
+        fractions, speeds = [], []
+        for seed in range(seeds):
+            config = d3ql.D3QLConfig(objective=objective).with_overrides(**overrides)  # type: ignore[arg-type]
+            result = d3ql.train(sc, steps, seed, config)
+            f = exact_figures(sc, result.actions)
+            fractions.append(f.value_start / best_value if objective == "discounted" else f.gain / best_gain)
+            speeds.append(result.steps / result.seconds)
+        row[objective] = {"fractions": fractions, "steps_per_second": speeds}
+    return row
+
+
+def main() -> None:
+    raw = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=raw)
+    parser.add_argument("--scenarios", type=int, default=6)
+    parser.add_argument("--suite-seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--objectives", nargs="+", choices=["discounted", "average"],
+                        default=["discounted", "average"])
+    parser.add_argument("--six-cell", action="store_true", help="add six_cell(0) to the suite")
+    parser.add_argument("--only", nargs="+", metavar="NAME")
+    parser.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    worlds = suite(args.scenarios, args.suite_seed) + ([six_cell(0)] if args.six_cell else [])
+    if args.only:
+        worlds = [w for w in worlds if w.name in args.only]
+    overrides = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
+    if overrides:
+        print(f"D3QLConfig overrides: {overrides}")
+    rows = []
+    print(f"{len(worlds)} worlds x {args.seeds} seeds x {args.steps:,} steps; goal: worst seed of the worst "
+          f"world >= {GOAL}")
+    for sc in worlds:
+        row = run_world(sc, args.seeds, args.steps, args.objectives, overrides)
+        rows.append(row)
+        print(f"{sc.name}: {describe(sc)}")
+        for objective in args.objectives:
+            r = row[objective]
+            fr = r["fractions"]
+            print(f"  {objective:<10} worst {min(fr):.4f}  IQM {iqm(fr):.4f}  seeds "
+                  + " ".join(f"{x:.4f}" for x in fr)
+                  + f"  ({statistics.median(r['steps_per_second']):,.0f} env steps/s)", flush=True)
+    print("\nsummary")
+    for objective in args.objectives:
+        every = [x for row in rows for x in row[objective]["fractions"]]
+        q = np.quantile(every, [0.0, 0.25, 0.5, 0.75, 1.0])
+        worst_world = min(rows, key=lambda row: min(row[objective]["fractions"]))
+        worst = min(worst_world[objective]["fractions"])
+        speed = statistics.median(s for row in rows for s in row[objective]["steps_per_second"])
+        met = "meets" if worst >= GOAL else "misses"
+        print(f"  {objective:<10} fractions min {q[0]:.4f} q1 {q[1]:.4f} median {q[2]:.4f} q3 {q[3]:.4f} "
+              f"max {q[4]:.4f}; worst seed of the worst world {worst:.4f} "
+              f"({worst_world['scenario']['name']}) {met} {GOAL}; "
+              f"{sum(x >= GOAL for x in every)}/{len(every)} runs >= {GOAL}; median {speed:,.0f} env steps/s")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    started = time.perf_counter()
+    main()
+    print(f"(took {time.perf_counter() - started:.0f} s)")
