@@ -214,11 +214,9 @@ async def _settle(iot: MqttServices, published: int, timeout_s: float = 5.0) -> 
 
 
 def _plot(scenario: Scenario, truth: Path, slot_log: Path, target: Path) -> str | None:
-    try:
-        from companion.report.plot import write_flight_plot  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        log.warning("companion.report.plot is not there yet: no plot")
-        return None
+    # Imported here: matplotlib takes about 2 s to import, and only the demo plots.
+    from companion.report.plot import write_flight_plot
+
     try:
         return str(write_flight_plot(scenario, truth, slot_log, target))
     except Exception as exc:  # the plot is a by-product: the flight's figures stand without it

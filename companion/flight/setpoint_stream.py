@@ -10,7 +10,6 @@ real time (capped, to spare the CPU).
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 import time
@@ -71,11 +70,10 @@ class SetpointStream:
             self._task = asyncio.create_task(self._run(), name="setpoint-stream")
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
-            self._task = None
+        task, self._task = self._task, None
+        if task is not None:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
 
     def period_s(self) -> float:
         wall_hz = min(max(AUTOPILOT_HZ * self.clock.speedup, MIN_WALL_HZ), MAX_WALL_HZ)

@@ -1,9 +1,10 @@
-"""The main job until the companion flies: the `paper` world solved, its baselines and Q-learning compared.
+"""A scenario's policies side by side: the exact optima, every fixed speed and a short Q-learning run.
 
-Run by `scripts/demo` (or `python -m policies.study.demo [--scenario S] [--qlearning-steps N]`). It solves
-the scenario for both objectives, evaluates every fixed speed and a short Q-learning run exactly,
-and prints one table: gain, throughput and energy per slot from the start state, the discounted
-start value, and the gain as a fraction of the gain-optimal policy's.
+`python -m policies.study.demo [--scenario S] [--qlearning-steps N]` (the flight demo is `companion
+demo`, which `scripts/demo` runs). It solves the scenario for both objectives, evaluates every fixed
+speed and a short Q-learning run exactly, and prints one table: gain, throughput and energy per slot
+from the start state, the discounted start value, and the gain as a fraction of the gain-optimal
+policy's.
 """
 
 from __future__ import annotations
