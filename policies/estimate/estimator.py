@@ -9,7 +9,7 @@ docs/adaptive.md), used online by the companion (`companion fly --adapt`) and of
   the posterior mean; interval: the equal-tailed credible interval.
 - **time away** (slots from the depleted slot to the slot the route resumes, per charge), and the
   **swap time** it holds: the time away less what the world states for the flight out and back
-  from where the UAV left (`overhead(g)`; 1 in the paper's world, the depleted slot, so that the
+  from where the UAV left (`overhead[g]`; 1 in the paper's world, the depleted slot, so that the
   swap time is its z), and
   **energy per slot at each speed level** (the drop of the energy reading over one slot flown at
   that level): running means with a normal-approximation interval over the samples.
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from statistics import NormalDist
 from typing import Any
@@ -183,7 +183,7 @@ class FlightEstimator:
     """Feed it slot-log records with `observe`; read `estimates()` at any time (cheap)."""
 
     def __init__(self, scenario: Scenario, prior: Prior | None = None, *, confidence: float = 0.95,
-                 band_m: float | None = None, overhead: Callable[[int], int] | None = None) -> None:
+                 band_m: float | None = None, overhead: Sequence[int] | None = None) -> None:
         if not 0.0 < confidence < 1.0:
             raise EstimateError(f"confidence must be in (0, 1), got {confidence!r}")
         self.scenario = scenario
@@ -192,7 +192,10 @@ class FlightEstimator:
             raise EstimateError(f"prior {self.prior.description!r} does not fit scenario {scenario.name}")
         self.confidence = confidence
         self.band_m = band_m if band_m is not None else getattr(scenario.iot, "radio_range_m", DEFAULT_BAND_M)
-        self.overhead = overhead if overhead is not None else _paper_overhead
+        # Slots away that are not the swap, by where the UAV left (a tuple: it travels to the worker).
+        self.overhead = tuple(overhead) if overhead is not None else (1,) * scenario.G
+        if len(self.overhead) != scenario.G:
+            raise EstimateError(f"overhead has {len(self.overhead)} entries, scenario has G = {scenario.G}")
         n = scenario.N
         self._s = _State([0] * n, [0] * n, [0] * n, energy=[_Sums() for _ in range(scenario.A)])
         self._routes: dict[int, _Route] = {}
@@ -250,7 +253,7 @@ class FlightEstimator:
             if left_g < 0:
                 self._s.excluded["swap_location_unknown"] += 1
             else:
-                self._s.swap.add(slot - left_slot - self.overhead(left_g))
+                self._s.swap.add(slot - left_slot - self.overhead[left_g])
             self._depleted_at = None
         last = self._last
         if last is not None and last.slot == slot - 1 and last.level is not None:
@@ -332,7 +335,8 @@ class FlightEstimator:
 
     def snapshot(self) -> FlightEstimator:
         """A copy of what was learned (not the slots in progress), for a worker thread to plan from."""
-        copy = FlightEstimator(self.scenario, self.prior, confidence=self.confidence, band_m=self.band_m)
+        copy = FlightEstimator(self.scenario, self.prior, confidence=self.confidence, band_m=self.band_m,
+                               overhead=self.overhead)
         copy.restore(self.state())
         return copy
 
@@ -349,11 +353,6 @@ class FlightEstimator:
             self.records = int(state["records"])
         except (KeyError, TypeError, ValueError) as exc:
             raise EstimateError(f"saved estimates are malformed ({exc})") from None
-
-
-def _paper_overhead(_g: int) -> int:
-    """The paper's world: a charge is the depleted slot, then CH(g) for the swap's z slots."""
-    return 1
 
 
 def _int(record: Mapping[str, Any], key: str) -> int:

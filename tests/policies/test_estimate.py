@@ -209,7 +209,7 @@ def test_calibrate_names_the_bad_line(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_swap_time_is_the_time_away_less_the_worlds_flight_out_and_back() -> None:
     tiny = load("tiny")
-    est = FlightEstimator(tiny, overhead=lambda g: 10 + g)
+    est = FlightEstimator(tiny, overhead=[10 + g for g in range(tiny.G)])
     est.observe_all([route(1, 0, 1, 0), {"slot": 2, "kind": "depleted", "global_location": 3, "energy": 0},
                      route(30, 0, 12, 0), {"slot": 31, "kind": "depleted", "energy": 0}, route(40, 0, 12, 0)])
     e = est.estimates()
