@@ -107,6 +107,7 @@ class Learning:
         self._ready: tuple[Plan, str] | None = None
         self._task: asyncio.Task[None] | None = None
         self._route_slots = 0
+        self.unreadable = 0
         self.worker = ReplanWorker(config.worker)
         self._replans = 0
         self.final_plan: Plan | None = None
@@ -157,7 +158,15 @@ class Learning:
 
     # -- during the flight ---------------------------------------------------------------------------
     def observe(self, line: dict[str, Any]) -> None:
-        """Every line the mission writes to its slot log, in order."""
+        """Every line the mission writes to its slot log, in order. Never raises into the flight: a
+        line the estimator cannot read is logged and left out (the flight goes on with its table)."""
+        try:
+            self._observe(line)
+        except Exception:
+            self.unreadable += 1
+            log.exception("adaptive learner: slot-log line not learned from: %s", line)
+
+    def _observe(self, line: dict[str, Any]) -> None:
         self.estimator.observe(line)
         if line.get("kind") == "route" and line.get("speed_level") is not None:
             source = self.packets
@@ -172,11 +181,15 @@ class Learning:
                     self._replan(int(line["slot"]), "slots", None, settle=False), name="replan")
 
     def at_slot(self, slot: int) -> SpeedPolicy:
-        """Slot `slot` starts: log the settled packet counts, adopt a finished plan; the table to fly."""
-        self._emit(time.monotonic())
-        if self._ready is not None:
-            (plan, reason), self._ready = self._ready, None
-            self._adopt(plan, slot, reason)
+        """Slot `slot` starts: log the settled packet counts, adopt a finished plan; the table to fly.
+        Whatever goes wrong here, the current table flies on."""
+        try:
+            self._emit(time.monotonic())
+            if self._ready is not None:
+                (plan, reason), self._ready = self._ready, None
+                self._adopt(plan, slot, reason)
+        except Exception:
+            log.exception("adaptive learner: at slot %d; the current table flies on", slot)
         return self.policy
 
     def charge_began(self, slot: int) -> None:

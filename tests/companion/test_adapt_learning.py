@@ -154,3 +154,15 @@ async def test_a_restart_goes_on_learning_and_calibrate_reproduces_it(tmp_path: 
     offline = FlightEstimator(rotated_rates(load("tiny")))
     offline.observe_all(log)
     assert offline.estimates() == online
+
+
+async def test_a_line_it_cannot_read_never_reaches_the_flight(tmp_path: Path) -> None:
+    packets, events = Packets(), Events()
+    learning, _ = make(tmp_path, packets, events)
+    learning.observe({"kind": "route", "slot": "not a number"})
+    learning.observe({"kind": "bogus"})
+    assert learning.unreadable == 2
+    learning.observe(route(1, 0, 12, 0))
+    assert learning.at_slot(2) is learning.policy
+    assert learning.estimator.estimates().cells[0].slots == 1
+    learning.worker.close()
