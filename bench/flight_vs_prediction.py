@@ -3,6 +3,9 @@
     .venv/bin/python bench/flight_vs_prediction.py [--scenarios paper bench/scenarios/rect5.toml ...]
         [--charges 10] [--speedup 10] [--seed 0] [--out out/bench/flight_vs_prediction] [--json FILE]
 
+Not under `nice`: the flights run against the wall clock (speedup 10), and a starved companion
+loses OFFBOARD to PX4's failsafe.
+
 For each scenario (by default `paper` and three held-out ones under bench/scenarios/: `rect5`, a
 150 m × 50 m rectangle with the station outside it; `six6`, no `[flight]` table; `triangle`, corners
 of 90° to 143° of turn, the station outside), the exact average-reward optimum of
@@ -83,18 +86,22 @@ def optimum_artifact(scenario: Scenario, out: Path) -> Path:
 
 
 def fly(scenario_source: str, policy: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """One `companion demo` flight; flown again (same seed: the same draws) if it did not end "done"
+    (on a loaded machine the setpoint stream can starve past COM_OF_LOSS_T and PX4's failsafe takes
+    the vehicle), at most `--retries` times, and said so."""
     command = [sys.executable, "-m", "companion", "demo", "--scenario", scenario_source, "--policy", policy,
                "--charges", str(args.charges), "--speedup", str(args.speedup), "--seed", str(args.seed),
                "--out", str(out), "--json"]
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
-    lines = done.stdout.strip().splitlines()
-    if not lines:
-        raise RuntimeError(f"{' '.join(command)} printed nothing (exit {done.returncode}):\n"
-                           f"{done.stderr[-2000:]}")
-    summary: dict[str, Any] = json.loads(lines[-1])
-    if summary.get("outcome") != "done":
-        raise RuntimeError(f"{' '.join(command)}: outcome {summary.get('outcome')}:\n{done.stderr[-2000:]}")
-    return summary
+    for attempt in range(args.retries + 1):
+        done = subprocess.run(command, capture_output=True, text=True, check=False)
+        lines = done.stdout.strip().splitlines()
+        summary: dict[str, Any] = json.loads(lines[-1]) if lines and lines[-1].startswith("{") else {}
+        if summary.get("outcome") == "done":
+            summary["attempts"] = attempt + 1
+            return summary
+        print(f"  {policy}: outcome {summary.get('outcome', f'exit {done.returncode}')} "
+              f"(attempt {attempt + 1}); stderr ends: {done.stderr.strip().splitlines()[-1:]}", flush=True)
+    raise RuntimeError(f"{' '.join(command)}: no flight ended done in {args.retries + 1} attempts")
 
 
 def row(f: Flight) -> str:
@@ -115,6 +122,7 @@ def main() -> None:
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/bench/flight_vs_prediction"))
+    parser.add_argument("--retries", type=int, default=2, help="flights again after a failsafe (default 2)")
     parser.add_argument("--json", type=Path, help="also write every flight's summary to this file")
     args = parser.parse_args()
 
