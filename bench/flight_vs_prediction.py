@@ -15,7 +15,10 @@ common random numbers, so the comparison is paired. Printed per flight: the pred
 in the flight world), the realized gain, its 95 % interval from the battery cycles
 (policies.study.renewal_reward), the half-width in %, whether the prediction lies inside the interval
 widened by 1 % of the realized gain, and packets stored = published; per scenario, whether the
-optimum realized more than every fixed speed.
+optimum realized more than every fixed speed. With `--diagnose`, each battery cycle of the
+optimum's flight beside the model's: where it started (g, e), slots and reward from there to the
+next start as the model expects them (`policies.exact.policy_check.flights`) and as flown, the
+mock's swap time, and what is left once the swap's draw is replaced by its mean z.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from policies.artifacts.artifact import write_artifact
+from policies.exact.policy_check import flights
 from policies.exact.solver import solve_average
 from policies.world.model import Model
 from policies.world.scenario import Scenario, load
@@ -104,6 +108,46 @@ def fly(scenario_source: str, policy: str, args: argparse.Namespace, out: Path) 
     raise RuntimeError(f"{' '.join(command)}: no flight ended done in {args.retries + 1} attempts")
 
 
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def diagnose(scenario: Scenario, actions: Any, summary: dict[str, Any], out: Path) -> list[dict[str, Any]]:
+    """Each cycle as flown against the model's expectation from the state it started in."""
+    model = Model(scenario)
+    fl = flights(model, actions)
+    records = {r["slot"]: r for r in read_jsonl(out / "slots.jsonl")}
+    swaps = [e["slots"] for e in read_jsonl(out / "truth.jsonl")
+             if e.get("kind") == "event" and e.get("event") == "battery_swapped"]
+    z = scenario.charging.mean_slots
+    rows = []
+    for i, cycle in enumerate(summary["cycles"]):
+        start = records.get(cycle["first_slot"], {})
+        g, e = start.get("global_location"), start.get("energy")
+        if g is None or e is None or not cycle["complete"]:
+            continue
+        swap = swaps[i] if i < len(swaps) else None
+        slots = cycle["route_slots"] + cycle["away_slots"]
+        rows.append({
+            "cycle": i, "g": g, "e": e,
+            "route_slots": cycle["route_slots"], "away_slots": cycle["away_slots"],
+            "swap": swap, "slots_model": round(float(fl.slots[g, e]), 2),
+            "slots_flown_swap_at_z": None if swap is None else slots - swap + z,
+            "reward_model": round(float(fl.reward[g, e]), 1), "reward_flown": cycle["reward"],
+        })
+    return rows
+
+
+def print_diagnosis(rows: list[dict[str, Any]]) -> None:
+    print("  cycle  start (g, e)  route  away  swap  slots: model  flown (swap at z)  reward: model  flown")
+    for r in rows:
+        flown = "-" if r["slots_flown_swap_at_z"] is None else f"{r['slots_flown_swap_at_z']:.1f}"
+        print(f"  {r['cycle']:>5}  ({r['g']:>3}, {r['e']:>3})    "
+              f"{r['route_slots']:>5}  {r['away_slots']:>4}  "
+              f"{r['swap'] if r['swap'] is not None else '-':>4}  {r['slots_model']:>12.2f}  {flown:>17}  "
+              f"{r['reward_model']:>13.1f}  {r['reward_flown']:>5.1f}", flush=True)
+
+
 def row(f: Flight) -> str:
     ci, hw = f.ci95, f.half_width_fraction
     ci_text = "-" if ci is None else f"[{ci[0]:.3f}, {ci[1]:.3f}]"
@@ -122,6 +166,7 @@ def main() -> None:
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/bench/flight_vs_prediction"))
+    parser.add_argument("--diagnose", action="store_true", help="the optimum's cycles against the model's")
     parser.add_argument("--retries", type=int, default=2, help="flights again after a failsafe (default 2)")
     parser.add_argument("--json", type=Path, help="also write every flight's summary to this file")
     args = parser.parse_args()
@@ -135,13 +180,20 @@ def main() -> None:
         scenario = load(source)
         out = args.out / scenario.name
         out.mkdir(parents=True, exist_ok=True)
-        policies = {"optimum": str(optimum_artifact(scenario, out))}
+        optimum = optimum_artifact(scenario, out)
+        policies = {"optimum": str(optimum)}
         policies |= {f"fixed:{level}": f"fixed:{level}" for level in range(scenario.A)}
         flown: dict[str, Flight] = {}
         for name, policy in policies.items():
             summary = fly(source, policy, args, out / name.replace(":", "-"))
             flown[name] = Flight(scenario.name, name, summary)
             print(row(flown[name]), flush=True)
+            if args.diagnose and name == "optimum":
+                from policies.artifacts.artifact import read_artifact
+
+                rows = diagnose(scenario, read_artifact(optimum, scenario).actions, summary, out / "optimum")
+                summary["diagnosis"] = rows
+                print_diagnosis(rows)
         best_fixed = max(f.realized for name, f in flown.items() if name != "optimum")
         verdicts[scenario.name] = flown["optimum"].realized > best_fixed
         print(f"{scenario.name:<20} optimum beats every fixed speed: "
