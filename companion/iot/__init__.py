@@ -17,20 +17,7 @@ from companion.iot.packet_store import IotPacket, PacketStore, PacketStoreError,
 from companion.iot.topics import IOT_TOPIC, check_uav_id, uav_topic
 
 __all__ = [
-    "IOT_TOPIC",
-    "Backoff",
-    "BrokerAddress",
-    "BrokerUrlError",
-    "Forwarder",
-    "IotCollector",
-    "IotPacket",
-    "PacketStore",
-    "PacketStoreError",
-    "RunningTask",
-    "StoredPacket",
-    "check_uav_id",
-    "make_client",
-    "parse_packet",
-    "reconnecting",
-    "uav_topic",
+    "IOT_TOPIC", "Backoff", "BrokerAddress", "BrokerUrlError", "Forwarder", "IotCollector", "IotPacket",
+    "PacketStore", "PacketStoreError", "RunningTask", "StoredPacket", "check_uav_id", "make_client",
+    "parse_packet", "reconnecting", "uav_topic",
 ]

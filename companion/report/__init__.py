@@ -6,8 +6,5 @@ from companion.report.reporter import Reporter
 from companion.report.summary import FlightSummary, summarize, table
 
 __all__ = [
-    "FlightSummary",
-    "Reporter",
-    "summarize",
-    "table",
+    "FlightSummary", "Reporter", "summarize", "table",
 ]

@@ -6,11 +6,5 @@ from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, Vehicle
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
 
 __all__ = [
-    "AutopilotClock",
-    "FlightMode",
-    "MavsdkVehicle",
-    "Setpoint",
-    "Telemetry",
-    "Vehicle",
-    "VehicleError",
+    "AutopilotClock", "FlightMode", "MavsdkVehicle", "Setpoint", "Telemetry", "Vehicle", "VehicleError",
 ]

@@ -8,12 +8,6 @@ from policies.artifacts.table import table_document, write_table
 from policies.artifacts.table_policy import TableError, TablePolicy
 
 __all__ = [
-    "ArtifactError",
-    "PolicyArtifact",
-    "TableError",
-    "TablePolicy",
-    "read_artifact",
-    "table_document",
-    "write_artifact",
-    "write_table",
+    "ArtifactError", "PolicyArtifact", "TableError", "TablePolicy", "read_artifact", "table_document",
+    "write_artifact", "write_table",
 ]

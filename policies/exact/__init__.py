@@ -13,19 +13,7 @@ from policies.exact.solver import (
 )
 
 __all__ = [
-    "AverageSolution",
-    "DiscountedSolution",
-    "Figures",
-    "Flights",
-    "MonteCarloEstimate",
-    "PolicyError",
-    "SolverError",
-    "check_policy",
-    "exact_figures",
-    "fixed_speed",
-    "flights",
-    "model_of",
-    "monte_carlo",
-    "solve_average",
-    "solve_discounted",
+    "AverageSolution", "DiscountedSolution", "Figures", "Flights", "MonteCarloEstimate", "PolicyError",
+    "SolverError", "check_policy", "exact_figures", "fixed_speed", "flights", "model_of", "monte_carlo",
+    "solve_average", "solve_discounted",
 ]

@@ -7,9 +7,5 @@ from policies.learn.hyperparameters import add_arguments, from_arguments
 from policies.learn.qlearning import QLearningConfig, QLearningResult
 
 __all__ = [
-    "D3QLConfig",
-    "QLearningConfig",
-    "QLearningResult",
-    "add_arguments",
-    "from_arguments",
+    "D3QLConfig", "QLearningConfig", "QLearningResult", "add_arguments", "from_arguments",
 ]

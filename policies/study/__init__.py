@@ -8,9 +8,5 @@ from policies.study.renewal_reward import GainEstimate, renewal_reward_gain
 from policies.study.seed_statistics import Estimate, bootstrap_iqm, iqm
 
 __all__ = [
-    "Estimate",
-    "GainEstimate",
-    "bootstrap_iqm",
-    "iqm",
-    "renewal_reward_gain",
+    "Estimate", "GainEstimate", "bootstrap_iqm", "iqm", "renewal_reward_gain",
 ]

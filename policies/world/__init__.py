@@ -14,18 +14,7 @@ from policies.world.scenario import Scenario, ScenarioError, from_dict, load, re
 from policies.world.simulator import BatchSimulator, StepResult
 
 __all__ = [
-    "BatchSimulator",
-    "Model",
-    "Projection",
-    "RouteGeometry",
-    "Scenario",
-    "ScenarioError",
-    "StepResult",
-    "battery_fraction_per_unit",
-    "energy_units",
-    "from_dict",
-    "global_location",
-    "load",
-    "resolve",
+    "BatchSimulator", "Model", "Projection", "RouteGeometry", "Scenario", "ScenarioError", "StepResult",
+    "battery_fraction_per_unit", "energy_units", "from_dict", "global_location", "load", "resolve",
     "shipped",
 ]

@@ -219,9 +219,8 @@ class _Checker:
             raise self.fail(key, f"{value!r} is beyond the limit of {most:g}{what}")
 
 
-def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
-    """Validate TOML-shaped data and build a `Scenario`; raise `ScenarioError` naming what is wrong."""
-    ck = _Checker(source)
+def _tables(ck: _Checker, data: dict[str, Any]) -> tuple[str, dict[str, dict[str, Any]]]:
+    """The name and the required tables, each key present with its type, no key unknown."""
     allowed_top = {"name", "flight", *_REQUIRED}
     for key in data:
         if key not in allowed_top:
@@ -244,8 +243,11 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
                 raise ck.fail(f"{table}.{key}", "missing required key")
             ck.typed(f"{table}.{key}", raw[key], kind)
         tables[table] = raw
+    return name, tables
 
-    r = tables["route"]
+
+def _route(ck: _Checker, r: dict[str, Any]) -> Route:
+    """[route]: a whole number of locations per cell, within the limits."""
     if r["cells"] < 1:
         raise ck.fail("route.cells", f"expected at least 1 cell, got {r['cells']}")
     ck.at_most("route.cells", r["cells"], limits.MAX_CELLS, " cells")
@@ -260,10 +262,11 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
             "route.location_step_m",
             f"cell_length_m / location_step_m = {locations:g} must be a whole number of locations",
         )
-    route = Route(int(r["cells"]), float(r["cell_length_m"]), float(r["location_step_m"]))
-    N = route.cells
+    return Route(int(r["cells"]), float(r["cell_length_m"]), float(r["location_step_m"]))
 
-    io = tables["iot"]
+
+def _iot(ck: _Checker, io: dict[str, Any], N: int) -> IoT:
+    """[iot]: a probability and a node count per cell."""
     p = ck.number_list("iot.p", io["p"], N, integer=False)
     for i, pi in enumerate(p):
         if not 0.0 <= pi <= 1.0:
@@ -276,9 +279,11 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
             raise ck.fail(f"iot.nodes_per_cell[{i}]", f"expected a count >= 0, got {k}")
         ck.at_most(f"iot.nodes_per_cell[{i}]", k, limits.MAX_NODES_PER_CELL, " nodes")
     ck.at_most("iot.nodes_per_cell", sum(nodes), limits.MAX_NODES, " nodes in all")
-    iot = IoT(tuple(float(x) for x in p), tuple(int(k) for k in nodes))
+    return IoT(tuple(float(x) for x in p), tuple(int(k) for k in nodes))
 
-    u = tables["uav"]
+
+def _uav(ck: _Checker, u: dict[str, Any], route: Route) -> UAV:
+    """[uav]: speeds that advance a whole number of locations per slot, positive energy costs."""
     ck.positive("uav.slot_s", u["slot_s"], limits.MAX_SLOT_S)
     speeds = ck.number_list("uav.speeds_mps", u["speeds_mps"], None, integer=False)
     if not speeds:
@@ -305,8 +310,16 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     if states > limits.MAX_STATES:
         raise ck.fail("uav.battery_units", f"{route.global_locations} locations × {u['battery_units']} "
                       f"energy units make {states:,} states, beyond the limit of {limits.MAX_STATES:,}")
-    uav = UAV(float(u["slot_s"]), tuple(float(v) for v in speeds), tuple(costs), u["battery_units"])
+    return UAV(float(u["slot_s"]), tuple(float(v) for v in speeds), tuple(costs), u["battery_units"])
 
+
+def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
+    """Validate TOML-shaped data and build a `Scenario`; raise `ScenarioError` naming what is wrong."""
+    ck = _Checker(source)
+    name, tables = _tables(ck, data)
+    route = _route(ck, tables["route"])
+    iot = _iot(ck, tables["iot"], route.cells)
+    uav = _uav(ck, tables["uav"], route)
     rw = tables["reward"]
     for key in ("omega", "w1", "w2"):
         ck.finite(f"reward.{key}", rw[key])

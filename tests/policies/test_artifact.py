@@ -139,3 +139,23 @@ def test_pretrained_paths_and_every_shipped_artifact_reads_against_its_scenario(
         scenario = load(art.scenario.name)
         assert name == f"{scenario.name}-{art.algorithm}-{art.objective}"
         read_artifact(pretrained.PRETRAINED_DIR / name, scenario)
+
+
+def test_writing_and_reading_build_the_model_once(tmp_path, tiny, monkeypatch):
+    """`model_of` keeps one Model per scenario: the check, the figures and the reader share it."""
+    from policies.exact.evaluation import model_of
+    from policies.world.model import Model
+
+    built = []
+    original = Model.__init__
+
+    def counting(self, scenario):
+        built.append(scenario)
+        original(self, scenario)
+
+    model_of.cache_clear()
+    monkeypatch.setattr(Model, "__init__", counting)
+    out = write(tmp_path / "art", tiny)
+    read_artifact(out, tiny)
+    assert len(built) == 1
+    model_of.cache_clear()  # no Model built under the patch stays cached for other tests
