@@ -150,7 +150,16 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colors = {"d3ql": "tab:blue", "d3ql-average": "tab:green", "qlearning": "tab:orange"}
+    _plot_learning_curves(plt, out_dir, results, scenario)
+    _plot_battery_flight(plt, out_dir, results, scenario)
+    _plot_against_z(plt, out_dir, results, scenario)
+
+
+COLORS = {"d3ql": "tab:blue", "d3ql-average": "tab:green", "qlearning": "tab:orange"}
+
+
+def _plot_learning_curves(plt: Any, out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None:
+    """Fig. 2: gain against training steps, median and range over seeds."""
     curves = results.get("curves", {})
     if curves:
         fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -158,8 +167,8 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
             length = min(len(c) for c in runs)
             steps = np.array([s for s, _ in runs[0][:length]])
             gains = np.array([[g for _, g in c[:length]] for c in runs])
-            ax.plot(steps, np.median(gains, axis=0), color=colors[name], label=LABELS[name])
-            ax.fill_between(steps, gains.min(axis=0), gains.max(axis=0), color=colors[name], alpha=0.2)
+            ax.plot(steps, np.median(gains, axis=0), color=COLORS[name], label=LABELS[name])
+            ax.fill_between(steps, gains.min(axis=0), gains.max(axis=0), color=COLORS[name], alpha=0.2)
         opt = results["by_z"].get(results["curve_z"])
         if opt:
             ax.axhline(opt["optimum_average"]["gain"], color="k", ls="--", lw=1, label="optimal gain (exact)")
@@ -172,6 +181,11 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
         fig.tight_layout()
         fig.savefig(out_dir / "fig2_learning_curves.png", dpi=120)
         plt.close(fig)
+
+
+def _plot_battery_flight(plt: Any, out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None:
+    """Fig. 3: one battery under the learned policy, energy and speed level by slot."""
+    import matplotlib.patches
 
     flight = results.get("flight")
     if flight:
@@ -198,6 +212,9 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
         fig.savefig(out_dir / "fig3_battery_flight.png", dpi=120)
         plt.close(fig)
 
+
+def _plot_against_z(plt: Any, out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None:
+    """Fig. 4a-c: gain, throughput and energy per slot against the mean charging time z."""
     by_z = results["by_z"]
     zs = sorted(by_z, key=float)
     x = [float(z) for z in zs]
@@ -209,7 +226,7 @@ def plot_all(out_dir: Path, results: dict[str, Any], scenario: Scenario) -> None
         ax.plot(x, [by_z[z]["optimum_discounted"][key] for z in zs], "k--", lw=1,
                 label=f"exact optimum (γ = {scenario.gamma:g})")
         for name in LEARNERS:
-            ax.plot(x, [by_z[z][name][key] for z in zs], "o-", color=colors[name],
+            ax.plot(x, [by_z[z][name][key] for z in zs], "o-", color=COLORS[name],
                     label=LABELS[name] + " (IQM)")
         for level in range(scenario.A):
             ax.plot(x, [by_z[z][f"fixed{level}"][key] for z in zs], "s:", ms=4, color=f"C{5 + level}",
