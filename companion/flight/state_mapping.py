@@ -75,9 +75,8 @@ def battery_at(t: Telemetry, autopilot_s: float) -> float | None:
     """The battery fraction at `autopilot_s`, carried from its reading at the current it reported.
 
     BATTERY_STATUS comes at its own rate (1 Hz by PX4's default, a whole slot), so a reading is
-    older than the position it arrives with. The resolution stays the reading's own: widening it by
-    the carry's doubt lets the model's prediction win where it has drifted from the battery, which
-    measured worse.
+    older than the position it arrives with. The resolution stays the reading's own (why: the
+    "Battery → energy" choice in docs/companion.md).
     """
     fraction = t.battery_fraction
     read_s = t.battery_time_s if math.isfinite(t.battery_time_s) else t.autopilot_time_s

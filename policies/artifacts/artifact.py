@@ -119,41 +119,44 @@ def write_artifact(
         hyper_json = json.loads(json.dumps(hyperparameters, allow_nan=False))
     except (TypeError, ValueError) as exc:
         raise ArtifactError(f"{out}: hyperparameters must be plain, finite JSON data ({exc})") from None
-    arrays: dict[str, NDArray[Any]] = {"actions": table}
-    for name, value in (weights or {}).items():
-        array = np.asarray(value)
-        if array.dtype == object:
-            raise ArtifactError(f"{out}: weight {name!r} is not a numeric array")
-        arrays[WEIGHTS_PREFIX + name] = array
-
+    arrays = _arrays(out, table, weights or {})
+    figures = exact_figures(scenario, table).to_dict()
     if out.exists() and not out.is_dir():
         raise ArtifactError(f"{out}: exists and is not a directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
         policy_file = out / POLICY_FILE
         _atomic_write(policy_file, lambda f: np.savez(f, allow_pickle=False, **arrays))
-    except OSError as exc:
-        raise ArtifactError(f"{out}: cannot write the artifact ({exc.strerror or exc})") from None
-    manifest = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "scenario": scenario.to_dict(),
-        "scenario_fingerprint": scenario.fingerprint(),
-        "algorithm": algorithm,
-        "objective": objective,
-        "hyperparameters": hyper_json,
-        "steps": steps,
-        "seed": seed,
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        "files": {POLICY_FILE: sha256_of(policy_file)},
-        "figures": exact_figures(scenario, table).to_dict(),
-    }
-    text = dumps_finite(manifest, indent=2) + "\n"
-    try:
+        manifest = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "scenario": scenario.to_dict(),
+            "scenario_fingerprint": scenario.fingerprint(),
+            "algorithm": algorithm,
+            "objective": objective,
+            "hyperparameters": hyper_json,
+            "steps": steps,
+            "seed": seed,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            "files": {POLICY_FILE: sha256_of(policy_file)},
+            "figures": figures,
+        }
+        text = dumps_finite(manifest, indent=2) + "\n"
         _atomic_write(out / MANIFEST, lambda f: f.write(text.encode()))
     except OSError as exc:
         raise ArtifactError(f"{out}: cannot write the artifact ({exc.strerror or exc})") from None
     return out
+
+
+def _arrays(out: Path, table: IntArray, weights: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+    """What `policy.npz` holds: the table and each weight under `weights.<name>`, numeric only."""
+    arrays: dict[str, NDArray[Any]] = {"actions": table}
+    for name, value in weights.items():
+        array = np.asarray(value)
+        if array.dtype == object:
+            raise ArtifactError(f"{out}: weight {name!r} is not a numeric array")
+        arrays[WEIGHTS_PREFIX + name] = array
+    return arrays
 
 
 def _atomic_write(target: Path, write: Any) -> None:
