@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from policies.exact.evaluation import exact_figures, model_of
 from policies.exact.policy_check import PolicyError, check_policy
-from policies.io.bounded_read import InputFileError, check_regular_file, read_json_document
+from policies.io.bounded_read import InputFileError, check_regular_file, read_json_file
 from policies.io.finite_json import dumps_finite
 from policies.world.model import IntArray
 from policies.world.scenario import Scenario, ScenarioError, from_dict
@@ -218,12 +218,8 @@ def read_artifact(path: str | Path, scenario: Scenario | None = None) -> PolicyA
 
 def _read_manifest(where: Path) -> dict[str, Any]:
     file = where / MANIFEST
-    if not file.exists():
-        raise ArtifactError(f"{where}: not a policy artifact ({MANIFEST} is missing)")
-    try:
-        manifest = read_json_document(file, MAX_MANIFEST_BYTES)
-    except InputFileError as exc:
-        raise ArtifactError(f"{file}: cannot read the manifest ({exc.reason})") from None
+    manifest = read_json_file(file, MAX_MANIFEST_BYTES, what="manifest", error=ArtifactError,
+                              missing=f"{where}: not a policy artifact ({MANIFEST} is missing)")
     if not isinstance(manifest, dict):
         raise ArtifactError(f"{file}: expected a JSON object")
     if manifest.get("format") != FORMAT:

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from policies.artifacts.artifact import ArtifactError, read_artifact, scenario_differences
 from policies.artifacts.table import TABLE_FORMAT, TABLE_FORMAT_VERSION, actions_checksum
-from policies.io.bounded_read import InputFileError, read_json_document
+from policies.io.bounded_read import read_json_file
 from policies.world.scenario import Scenario, ScenarioError, from_dict
 
 MAX_TABLE_BYTES = 64 << 20
@@ -93,12 +93,8 @@ class TablePolicy:
             assert artifact.scenario is not None
             return cls(checked_actions(artifact.actions, artifact.scenario, str(where)), artifact.scenario,
                        artifact.algorithm, artifact.objective, str(where))
-        if not where.exists():
-            raise TableError(f"{where}: no such policy table")
-        try:
-            doc = read_json_document(where, MAX_TABLE_BYTES)
-        except InputFileError as exc:
-            raise TableError(f"{where}: cannot read the policy table ({exc.reason})") from None
+        doc = read_json_file(where, MAX_TABLE_BYTES, what="policy table", error=TableError,
+                             missing=f"{where}: no such policy table")
         return cls.from_document(doc, str(where), scenario)
 
     @classmethod

@@ -6,6 +6,7 @@ from policies.io.bounded_read import (
     parse_json,
     read_bounded,
     read_json_document,
+    read_json_file,
 )
 from policies.io.finite_json import dumps_finite, finite
 from policies.io.writable import OutputPathError, check_writable_dir, check_writable_file
@@ -21,4 +22,5 @@ __all__ = [
     "parse_json",
     "read_bounded",
     "read_json_document",
+    "read_json_file",
 ]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -108,3 +109,15 @@ def read_json_document(path: str | Path, limit_bytes: int) -> Any:
     except UnicodeDecodeError as exc:
         raise InputFileError(where, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return parse_json(text, str(where))
+
+
+def read_json_file(path: Path, limit_bytes: int, *, what: str, missing: str,
+                   error: Callable[[str], Exception]) -> Any:
+    """`read_json_document`, with the caller's error type: `error(missing)` when there is no file,
+    `error("PATH: cannot read the WHAT (why)")` when it cannot be read."""
+    if not path.exists():
+        raise error(missing)
+    try:
+        return read_json_document(path, limit_bytes)
+    except InputFileError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.reason})") from None
