@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import json
 import logging
 import sys
 from pathlib import Path
@@ -16,10 +15,16 @@ from companion.demo import add_demo
 from companion.flight.mission import FlightConfig
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
 from companion.iot.broker import BrokerAddress, BrokerUrlError
-from companion.report.summary import table
+from companion.iot.packet_store import PacketStore, PacketStoreError
+from companion.iot.topics import check_uav_id
+from companion.report.summary import PACKETS_LOST, table
 from companion.run import fly
 from companion.vehicle.anchor import HOME_TOLERANCE_M, PX4_SITL_HOME
+from companion.vehicle.connection_url import ConnectionUrlError, check_connection_url
 from companion.vehicle.mavsdk_vehicle import PX4_SYSTEM_ID
+from mqtt_link import FleetKey, FleetKeyError
+from policies.commands.options import integer, number
+from policies.io import OutputPathError, check_writable_file, dumps_finite
 from policies.world.scenario import ScenarioError, load
 
 log = logging.getLogger("companion")
@@ -29,6 +34,9 @@ EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_VEHICLE = 3
 EXIT_TAKEOVER = 4
+EXIT_PACKETS_LOST = 5
+RESERVED_UAV_IDS = ("nodes", "ground")
+"""Accounts of the documented broker ACL (config/mosquitto/acl) that no UAV may be named after."""
 
 
 def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -39,9 +47,14 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--policy", metavar="ARTIFACT|fixed:LEVEL",
                    help="policy artifact directory, a table from `policies export --format table`, "
                         "or fixed:LEVEL (one speed level everywhere)")
-    p.add_argument("--mqtt", metavar="URL", help="broker for the IoT packets and the reports (mqtt://HOST:PORT)")
+    p.add_argument("--mqtt", metavar="URL",
+                   help="broker for the IoT packets and the reports, mqtt[s]://[USER@]HOST[:PORT][?OPTIONS] "
+                        "(credentials and TLS: docs/mqtt-security.md)")
     p.add_argument("--ground-mqtt", metavar="URL",
                    help="ground broker the stored packets are forwarded to (fastorslow/uav/<id>/data)")
+    p.add_argument("--iot-key-file", type=Path, metavar="FILE",
+                   help="fleet key: refuse every packet without its node's authenticator "
+                        "(docs/mqtt-security.md)")
     p.add_argument("--uav-id", default="uav1", help="name under fastorslow/uav/ (default uav1)")
     p.add_argument("--take-over", action="store_true", help="take over a vehicle already flying")
     p.add_argument("--system-id", type=int, default=PX4_SYSTEM_ID, metavar="N",
@@ -51,9 +64,10 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="where the scenario's charging station is on earth; the autopilot's home must be "
                         f"within {HOME_TOLERANCE_M:g} m of it (default PX4 SITL's home {PX4_SITL_HOME[0]},"
                         f"{PX4_SITL_HOME[1]})")
-    p.add_argument("--charges", type=int, metavar="N", help="end on the route after N charges")
-    p.add_argument("--slots", type=int, metavar="N", help="end after N slots")
-    p.add_argument("--speedup", type=float, metavar="K",
+    p.add_argument("--charges", type=integer(1, 1_000_000), metavar="N",
+                   help="end on the route after N charges")
+    p.add_argument("--slots", type=integer(1, 10**9), metavar="N", help="end after N slots")
+    p.add_argument("--speedup", type=number(0.0, 1000.0, low_open=True), metavar="K",
                    help="the autopilot's clock runs K× the wall clock, as the mock's --speedup K "
                         "(default: measured)")
     p.add_argument("--store", type=Path, default=Path("companion-packets.sqlite"), metavar="FILE",
@@ -76,7 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse has printed its one error line (or --help)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="companion: %(name)s: %(message)s")
     # amqtt's state machine (the embedded broker) logs every transition at INFO.
@@ -97,7 +114,9 @@ def _lat_lon(text: str) -> tuple[float, float]:
 
 
 def _fly(args: argparse.Namespace) -> int:
+    # Everything is checked here, before anything connects or arms: one line, exit 2.
     try:
+        check_connection_url(args.connect)
         scenario = load(args.scenario)
         adapt = adapt_config(args)
         if args.policy is None and adapt is None:
@@ -108,29 +127,71 @@ def _fly(args: argparse.Namespace) -> int:
         # before the flight begins.
         policy = (SpeedPolicy.from_argument(args.policy, scenario) if args.policy is not None
                   else SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario))
-        for url in (args.mqtt, args.ground_mqtt):
+        for flag, url in (("--mqtt", args.mqtt), ("--ground-mqtt", args.ground_mqtt)):
             if url is not None:
-                BrokerAddress.parse(url)
+                try:
+                    BrokerAddress.parse(url)
+                except BrokerUrlError as exc:
+                    raise BrokerUrlError(f"{flag}: {exc}") from None
         if args.ground_mqtt is not None and args.mqtt is None:
             raise BrokerUrlError("--ground-mqtt needs --mqtt (the packets are collected there first)")
         if not 1 <= args.system_id <= 255:
             raise ValueError(f"--system-id {args.system_id}: expected a MAVLink system id, 1 to 255")
         station = _lat_lon(args.station)
-    except (ScenarioError, PolicyLoadError, BrokerUrlError, AdaptOptionError, ValueError) as exc:
-        print(f"companion: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        _check_uav_id(args.uav_id)
+        key = FleetKey.load(args.iot_key_file) if args.iot_key_file is not None else None
+        if args.slot_log is not None:
+            check_writable_file(args.slot_log)
+        if args.mqtt is not None:
+            _check_store(args.store)
+    except OutputPathError as exc:
+        return _usage_error(str(exc))
+    except (ScenarioError, PolicyLoadError, BrokerUrlError, AdaptOptionError, ConnectionUrlError,
+            FleetKeyError, ValueError, PacketStoreError) as exc:
+        return _usage_error(str(exc))
+    if args.mqtt is not None and key is None:
+        log.warning("no --iot-key-file: IoT packets are not authenticated (anyone who may publish on the "
+                    "broker can pass for a node)")
     config = FlightConfig(scenario=scenario, policy=policy, take_over=args.take_over, charges=args.charges,
                           max_slots=args.slots, speedup=args.speedup, slot_log=args.slot_log,
                           station_lat_lon=station, system_id=args.system_id)
     summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
                               keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt,
-                              adapt=adapt))
+                              adapt=adapt, iot_key=key))
     print(table(summary))
     if args.json:
-        print(json.dumps(summary.to_dict()), flush=True)
+        print(dumps_finite(summary.to_dict()), flush=True)
+    if summary.outcome == PACKETS_LOST:
+        return EXIT_PACKETS_LOST
     if summary.outcome in ("pilot_takeover", "disarmed"):
         return EXIT_TAKEOVER
     if summary.outcome.startswith("vehicle_error") or summary.outcome in ("telemetry_lost", "position_jump"):
         return EXIT_VEHICLE
     return EXIT_OK
 
+
+
+def _usage_error(message: str) -> int:
+    print(f"companion: error: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def _check_uav_id(uav_id: str) -> None:
+    check_uav_id(uav_id)
+    if uav_id in RESERVED_UAV_IDS or len(uav_id) > 64:
+        raise ValueError(f"--uav-id {uav_id!r}: at most 64 characters, and not "
+                         f"{' or '.join(RESERVED_UAV_IDS)} (accounts of the broker's ACL)")
+
+
+def _check_store(path: Path) -> None:
+    """The packet store can be written and, if it exists, is a packet store (it is opened and closed)."""
+    try:
+        check_writable_file(path)
+    except OutputPathError as exc:
+        raise ValueError(f"--store {exc}") from None
+    try:
+        PacketStore(path).close()
+    except PacketStoreError as exc:
+        raise PacketStoreError(f"--store {exc}") from None
+    except OSError as exc:
+        raise ValueError(f"--store {path}: cannot open ({exc})") from None

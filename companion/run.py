@@ -5,25 +5,39 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
+from functools import partial
 from pathlib import Path
 
 from companion.adapt import AdaptConfig, EstimateStore, Learning
 from companion.flight.mission import FlightConfig, Mission
 from companion.flight.safety import on_stop_signals
+from companion.iot.packet_check import PacketRules
 from companion.report.summary import FlightSummary, summarize
 from companion.services import MqttServices
+from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import VehicleError
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
+from mqtt_link import FleetKey
 
 log = logging.getLogger(__name__)
+
+
+def current_slot(clock: AutopilotClock, slot_s: float) -> int | None:
+    """The autopilot's slot now (floor(time / slot_s), as the mock and the flight number them), or
+    None before its clock has been seen."""
+    return math.floor(clock.now() / slot_s) if clock.started else None
 
 
 async def fly(
     config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path,
     keep_collecting: bool = False, ground_mqtt: str | None = None, adapt: AdaptConfig | None = None,
+    iot_key: FleetKey | None = None,
 ) -> FlightSummary:
-    """One flight, from connecting to handing back; MQTT beside it when a broker is given."""
-    async with MqttServices(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt) as iot:
+    """One flight, from connecting to handing back; MQTT beside it when a broker is given. Packets are
+    checked against the scenario (and, with `iot_key`, their nodes' authenticators) before they count."""
+    rules = PacketRules.of(config.scenario, iot_key)
+    async with MqttServices(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt, rules=rules) as iot:
         mission = await fly_mission(config, connect, iot, adapt)
         if keep_collecting and iot.collector is not None and not mission.result.outcome.startswith("stopped"):
             stop = asyncio.Event()
@@ -51,6 +65,8 @@ async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, ada
     vehicle = MavsdkVehicle(config.system_id)
     learning = learning_for(config, adapt, iot) if adapt is not None else None
     mission = Mission(config, vehicle, iot.reporter, iot.collector, learning)
+    if iot.collector is not None:
+        iot.collector.follow_clock(partial(current_slot, mission.clock, config.scenario.uav.slot_s))
     on_stop_signals(mission.stop)
     connecting = asyncio.ensure_future(vehicle.connect(connect))
     try:

@@ -13,6 +13,7 @@ from types import TracebackType
 
 from companion.iot.collector import IotCollector
 from companion.iot.forwarder import Forwarder
+from companion.iot.packet_check import PacketRules
 from companion.iot.packet_store import PacketStore
 from companion.report.reporter import Reporter
 
@@ -20,11 +21,12 @@ log = logging.getLogger(__name__)
 
 
 class MqttServices:
-    def __init__(self, mqtt: str | None, *, uav_id: str, store: Path, ground_mqtt: str | None = None) -> None:
+    def __init__(self, mqtt: str | None, *, uav_id: str, store: Path, ground_mqtt: str | None = None,
+                 rules: PacketRules | None = None) -> None:
         self.mqtt = mqtt
         self.reporter = Reporter(mqtt, uav_id=uav_id)
         self.store = PacketStore(store) if mqtt is not None else None
-        self.collector = (IotCollector(self.store, mqtt, client_id=f"fastorslow-{uav_id}-iot")
+        self.collector = (IotCollector(self.store, mqtt, client_id=f"fastorslow-{uav_id}-iot", rules=rules)
                           if self.store is not None and mqtt is not None else None)
         # Packets go on to a ground broker when one is named; they stay in the store either way.
         self.forwarder = (Forwarder(self.store, ground_mqtt, uav_id=uav_id)
@@ -35,7 +37,8 @@ class MqttServices:
         if self.collector is not None:
             self.collector.start()
             if not await self.collector.wait_subscribed(5.0):
-                log.warning("IoT collector not subscribed yet (broker %s); the flight goes on", self.mqtt)
+                log.warning("IoT collector not subscribed yet (broker %s); the flight goes on",
+                            self.collector.broker.url)
         if self.forwarder is not None:
             self.forwarder.start()
         return self

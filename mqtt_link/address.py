@@ -64,7 +64,7 @@ class BrokerAddress:
             raise BrokerUrlError(f"MQTT URL {shown!r}: scheme {parts.scheme!r} is not one of "
                                  f"{sorted(DEFAULT_PORTS)} (expected mqtt://HOST[:PORT] or mqtts://…)")
         if not parts.hostname or not _HOST.fullmatch(parts.hostname):
-            raise BrokerUrlError(f"MQTT URL {shown!r}: no usable host (expected mqtt://HOST[:PORT])")
+            raise BrokerUrlError(f"MQTT URL {shown!r}: no host, or not a host name (expected mqtt://HOST[:PORT])")
         try:
             port = parts.port
         except ValueError:

@@ -27,6 +27,10 @@ class PacketCounting(Protocol):
 
     def stored_count(self) -> int: ...
 
+    def quarantined_count(self) -> int: ...
+
+    def unstored_count(self) -> int: ...
+
 
 class LogReporting:
     """Reporting into Python logging only (no broker)."""

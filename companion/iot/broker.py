@@ -1,5 +1,8 @@
 """What every MQTT client of the companion shares: the broker's address, the reconnect backoff, the client.
 
+The address (credentials and TLS included) is `mqtt_link.BrokerAddress`, the one the mock's nodes
+use too; docs/mqtt-security.md.
+
 The collector, the forwarder and the reporter each keep one connection of their own and reconnect it
 on their own, so that a broker outage seen by one never stalls the others or the flight.
 """
@@ -10,50 +13,16 @@ import asyncio
 import contextlib
 import logging
 import random
-import ssl
 from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass
 from typing import Any
-from urllib.parse import urlsplit
 
 import aiomqtt
 
-DEFAULT_PORTS = {"mqtt": 1883, "tcp": 1883, "mqtts": 8883, "ssl": 8883}
+from mqtt_link import BrokerAddress, BrokerUrlError
 
-
-class BrokerUrlError(ValueError):
-    """An MQTT URL the companion cannot use; the message names the URL and what is wrong."""
-
-
-@dataclass(frozen=True)
-class BrokerAddress:
-    """Where an MQTT broker listens: `mqtt://host[:port]` (or `mqtts://` for TLS)."""
-
-    host: str
-    port: int
-    tls: bool = False
-
-    @classmethod
-    def parse(cls, url: str) -> BrokerAddress:
-        parts = urlsplit(url if "://" in url else f"mqtt://{url}")
-        if parts.scheme not in DEFAULT_PORTS:
-            raise BrokerUrlError(
-                f"MQTT URL {url!r}: scheme {parts.scheme!r} is not one of {sorted(DEFAULT_PORTS)}"
-            )
-        if not parts.hostname:
-            raise BrokerUrlError(f"MQTT URL {url!r}: no host (expected mqtt://host:port)")
-        try:
-            port = parts.port or DEFAULT_PORTS[parts.scheme]
-        except ValueError as error:
-            raise BrokerUrlError(f"MQTT URL {url!r}: {error}") from None
-        if parts.path not in ("", "/") or parts.query:
-            raise BrokerUrlError(f"MQTT URL {url!r}: a path or query is not supported")
-        return cls(parts.hostname, port, tls=parts.scheme in ("mqtts", "ssl"))
-
-    @property
-    def url(self) -> str:
-        return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
-
+__all__ = ["Backoff", "BrokerAddress", "BrokerUrlError", "RunningTask", "make_client", "reconnecting",
+           "settle", "until_disconnected"]
 
 @dataclass
 class Backoff:
@@ -99,7 +68,7 @@ def make_client(
         will=will,
         keepalive=keepalive,
         timeout=timeout,
-        tls_context=ssl.create_default_context() if broker.tls else None,
+        **broker.client_options(),  # username, password, TLS context
     )
 
 

@@ -19,14 +19,18 @@ import logging
 import sqlite3
 import time
 from collections import Counter
+from collections.abc import Callable
+from dataclasses import replace
 
 import aiomqtt
 
 from companion.iot.broker import Backoff, BrokerAddress, RunningTask, make_client, reconnecting
+from companion.iot.packet_check import PacketRules
 from companion.iot.packet_store import PacketStore, Received, StoreOutcome
 from companion.iot.topics import IOT_TOPIC
 
 LOG = logging.getLogger(__name__)
+WARN_EVERY_S = 5.0
 
 
 class IotCollector:
@@ -45,8 +49,11 @@ class IotCollector:
         topic: str = IOT_TOPIC,
         batch_limit: int = 500,
         backoff: Backoff | None = None,
+        rules: PacketRules | None = None,
     ) -> None:
         self.store = store
+        self.rules = rules or PacketRules()
+        """What a packet must satisfy to be stored (this world's nodes, the clock, the fleet key)."""
         self.broker = broker if isinstance(broker, BrokerAddress) else BrokerAddress.parse(broker)
         self.client_id = client_id
         self.topic = topic
@@ -55,9 +62,12 @@ class IotCollector:
         self._per_slot: Counter[int] = Counter()
         self._per_cell: Counter[int] = Counter()
         self._per_slot_cell: Counter[tuple[int, int]] = Counter()
+        self._counted: set[tuple[str, int]] = set()
         self._stored = 0
         self._duplicates = 0
-        self._quarantined = 0
+        self._quarantined: Counter[str] = Counter()
+        self._unstored = 0
+        self._last_warned = -float("inf")
         self._connections = 0
         self._subscribed = asyncio.Event()
         self._running = RunningTask(self.run, "iot-collector")
@@ -65,12 +75,18 @@ class IotCollector:
     # --- what the slot loop reads ------------------------------------------------------------------
 
     def packets_in_slot(self, slot: int) -> int:
-        """New packets stored so far whose `slot` field (the mock's slot number) is `slot`: d of that slot."""
+        """Nodes whose packet for `slot` (its `slot` field, the autopilot's slot number) is stored: d of
+        that slot. A node sends at most one packet a slot, so a second (node, slot) is stored but not
+        counted: whoever can publish as a node cannot lift d past the number of nodes."""
         return self._per_slot[slot]
 
     def packets_in_slot_cell(self, slot: int, cell: int) -> int:
         """New packets stored so far of slot `slot` (the mock's slot number) from cell `cell`'s nodes."""
         return self._per_slot_cell[slot, cell]
+
+    def follow_clock(self, current_slot: Callable[[], int | None]) -> None:
+        """Judge each packet's slot against the autopilot's slot now (the flight's clock, once known)."""
+        self.rules = replace(self.rules, current_slot=current_slot)
 
     def packets_in_cell(self, cell: int) -> int:
         return self._per_cell[cell]
@@ -83,7 +99,16 @@ class IotCollector:
         return self._duplicates
 
     def quarantined_count(self) -> int:
-        return self._quarantined
+        """Payloads refused and quarantined (of every kind, `unstored` included)."""
+        return sum(self._quarantined.values())
+
+    def quarantine_counts(self) -> dict[str, int]:
+        """Refused payloads by kind (companion.iot.packet_check's kinds, and 'store')."""
+        return dict(self._quarantined)
+
+    def unstored_count(self) -> int:
+        """Packets of this world the store refused (quarantined as kind 'store'): lost to the flight."""
+        return self._unstored
 
     @property
     def connections(self) -> int:
@@ -160,20 +185,27 @@ class IotCollector:
         now = time.time()
         received = [Received(message.topic.value, _payload_bytes(message.payload), now) for message in batch]
         outcome = await asyncio.to_thread(self._store_and_count, received)
-        if outcome.quarantined:
-            LOG.warning("IoT collector: %d malformed payload(s) quarantined", outcome.quarantined)
+        if outcome.quarantined and time.monotonic() - self._last_warned > WARN_EVERY_S:
+            # At most one line every few seconds, however fast the junk comes: the counts say the rest.
+            self._last_warned = time.monotonic()
+            kinds = ", ".join(f"{count} {kind}" for kind, count in sorted(self._quarantined.items()))
+            LOG.warning("IoT collector: %d payload(s) refused and quarantined so far (%s)",
+                        self.quarantined_count(), kinds)
 
     def _store_and_count(self, received: list[Received]) -> StoreOutcome:
         # Counted in the worker thread right after the commit: a stop() that cancels the awaiting
         # task between the two cannot leave a stored packet uncounted.
-        outcome = self.store.store(received)
+        outcome = self.store.store(received, self.rules)
         for packet in outcome.new:
-            self._per_slot[packet.slot] += 1
-            self._per_cell[packet.cell] += 1
-            self._per_slot_cell[packet.slot, packet.cell] += 1
+            if (packet.node, packet.slot) not in self._counted:
+                self._counted.add((packet.node, packet.slot))
+                self._per_slot[packet.slot] += 1
+                self._per_cell[packet.cell] += 1
+                self._per_slot_cell[packet.slot, packet.cell] += 1
         self._stored += len(outcome.new)
         self._duplicates += outcome.duplicates
-        self._quarantined += outcome.quarantined
+        self._quarantined.update(outcome.kinds)
+        self._unstored += outcome.unstored
         return outcome
 
 

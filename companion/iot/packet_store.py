@@ -9,8 +9,15 @@ commits whatever has arrived as one batch, so a burst costs one fsync, not one p
 
 Packets are unique by (node, seq): the broker may deliver a packet twice (QoS 1 is at-least-once,
 and it resends what was not acknowledged before a disconnect), and the second copy is ignored.
-A payload that is not a packet of the contract is kept aside in `quarantine` with the reason, never
-dropped silently and never able to stop the collector.
+A payload that is not a packet of this world (`companion.iot.packet_check`) is kept aside in
+`quarantine` with the reason, never dropped silently and never able to stop the collector. The
+quarantine is bounded: every refusal is counted by kind (`quarantine_count`), but only the first
+`MAX_QUARANTINE_ROWS` are kept, each cut to `MAX_KEPT_BYTES`, so a flood of junk cannot fill the disk.
+
+A packet the store itself refuses (a constraint, a value SQLite cannot hold) is quarantined too, as
+kind `store`, with its bytes, and counted as *unstored*: it is acknowledged like the rest, so the
+broker does not resend it forever ahead of every packet behind it. Only a store that cannot write
+at all (the disk, or the quarantine itself failing) fails the batch, which then is not acknowledged.
 
 The store is synchronous and thread-safe (one connection behind a lock), so asyncio callers run it
 in a worker thread (`asyncio.to_thread`) and the event loop never waits for an fsync.
@@ -18,20 +25,30 @@ in a worker thread (`asyncio.to_thread`) and the event loop never waits for an f
 
 from __future__ import annotations
 
-import json
-import math
-import re
 import sqlite3
 import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-PACKET_SCHEMA = "fast-or-slow/iot-packet/1"
-TOPIC_PATTERN = re.compile(r"fastorslow/iot/(\d+)/(\d+)")
+from companion.iot.packet_check import (
+    PACKET_SCHEMA,
+    TOPIC_PATTERN,
+    IotPacket,
+    MalformedPacketError,
+    PacketRules,
+    parse_packet,
+)
+
+__all__ = ["PACKET_SCHEMA", "TOPIC_PATTERN", "IotPacket", "MalformedPacketError", "PacketRules",
+           "PacketStore", "PacketStoreError", "QuarantinedPayload", "Received", "StoreOutcome",
+           "StoredPacket", "parse_packet"]
+
 STORE_VERSION = 1
+MAX_QUARANTINE_ROWS = 10_000
+MAX_KEPT_BYTES = 2048
 _COLUMNS = "id, node, cell, node_index, seq, ts, slot, topic, payload, received_at, forwarded_at"
 
 _TABLES = """
@@ -57,29 +74,15 @@ CREATE TABLE IF NOT EXISTS quarantine (
     reason TEXT NOT NULL,
     received_at REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS quarantine_count (
+    kind TEXT PRIMARY KEY,       -- which check refused it (packet_check), or 'store'
+    count INTEGER NOT NULL
+);
 """
-
-
-class MalformedPacketError(ValueError):
-    """A payload that is not an IoT packet of the contract; the message says what is wrong."""
 
 
 class PacketStoreError(RuntimeError):
     """The store file cannot be used (not a packet store, or of another version)."""
-
-
-@dataclass(frozen=True)
-class IotPacket:
-    """One packet as a node sent it (the contract's fields) plus where it came from."""
-
-    node: str
-    cell: int
-    node_index: int
-    seq: int
-    ts: float
-    slot: int
-    topic: str
-    payload: bytes
 
 
 @dataclass(frozen=True)
@@ -112,51 +115,14 @@ class Received:
 
 @dataclass(frozen=True)
 class StoreOutcome:
-    """What one batch did: the packets that were new (in order), duplicates, quarantined payloads."""
+    """What one batch did: the packets that were new (in order), duplicates, quarantined payloads
+    (by kind), and of those the packets the store itself refused (`unstored`: real ones, lost)."""
 
     new: tuple[IotPacket, ...]
     duplicates: int
     quarantined: int
-
-
-def _int_field(document: dict[str, Any], key: str) -> int:
-    value = document.get(key)
-    # bool is an int in Python; a node sending `true` for a sequence number is malformed.
-    if not isinstance(value, int) or isinstance(value, bool):
-        raise MalformedPacketError(f"field {key!r} must be an integer, got {value!r}")
-    if value < 0:
-        raise MalformedPacketError(f"field {key!r} must be ≥ 0, got {value}")
-    return value
-
-
-def parse_packet(topic: str, payload: bytes) -> IotPacket:
-    """The packet in `payload` received on `topic`, or MalformedPacketError naming the first thing wrong."""
-    match = TOPIC_PATTERN.fullmatch(topic)
-    if match is None:
-        raise MalformedPacketError(f"topic {topic!r} is not fastorslow/iot/<cell>/<node>")
-    try:
-        document = json.loads(payload)
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise MalformedPacketError(f"payload is not JSON: {error}") from None
-    if not isinstance(document, dict):
-        raise MalformedPacketError(f"payload is a JSON {type(document).__name__}, not an object")
-    if document.get("schema") != PACKET_SCHEMA:
-        schema = document.get("schema")
-        raise MalformedPacketError(f"field 'schema' must be {PACKET_SCHEMA!r}, got {schema!r}")
-    cell = _int_field(document, "cell")
-    node_index = _int_field(document, "node_index")
-    seq = _int_field(document, "seq")
-    slot = _int_field(document, "slot")
-    ts = document.get("ts")
-    if not isinstance(ts, int | float) or isinstance(ts, bool) or not math.isfinite(ts):
-        raise MalformedPacketError(f"field 'ts' must be a finite number, got {ts!r}")
-    node = document.get("node")
-    if node != f"c{cell}n{node_index}":
-        raise MalformedPacketError(f"field 'node' is {node!r}, but cell {cell} and node_index {node_index} "
-                              f"make c{cell}n{node_index}")
-    if (int(match.group(1)), int(match.group(2))) != (cell, node_index):
-        raise MalformedPacketError(f"topic {topic!r} does not match cell {cell}, node_index {node_index}")
-    return IotPacket(node, cell, node_index, seq, float(ts), slot, topic, payload)
+    kinds: dict[str, int] = field(default_factory=dict)
+    unstored: int = 0
 
 
 class PacketStore:
@@ -186,6 +152,7 @@ class PacketStore:
         self._db.execute(f"PRAGMA synchronous={synchronous}")
         self._db.executescript(_TABLES)
         self._db.execute(f"PRAGMA user_version={STORE_VERSION}")
+        self._quarantine_rows = self._scalar_unlocked("SELECT COUNT(*) FROM quarantine")
 
     def close(self) -> None:
         with self._lock:
@@ -199,7 +166,7 @@ class PacketStore:
 
     # --- writing -----------------------------------------------------------------------------------
 
-    def store(self, received: Sequence[Received]) -> StoreOutcome:
+    def store(self, received: Sequence[Received], rules: PacketRules | None = None) -> StoreOutcome:
         """Keep a batch of received messages in one committed transaction; returns only once on disk.
 
         Packets are stored (a duplicate of a stored (node, seq) is ignored), anything else is
@@ -207,36 +174,64 @@ class PacketStore:
         which case nothing of the batch is stored and nothing must be acknowledged.
         """
         new: list[IotPacket] = []
-        duplicates = quarantined = 0
+        duplicates = unstored = 0
+        kinds: dict[str, int] = {}
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
                 for message in received:
                     try:
-                        packet = parse_packet(message.topic, message.payload)
+                        packet = parse_packet(message.topic, message.payload, rules)
                     except MalformedPacketError as error:
-                        self._db.execute(
-                            "INSERT INTO quarantine (topic, payload, reason, received_at)"
-                            " VALUES (?, ?, ?, ?)",
-                            (message.topic, message.payload, str(error), message.received_at),
-                        )
-                        quarantined += 1
+                        self._quarantine(message, error.kind, str(error))
+                        kinds[error.kind] = kinds.get(error.kind, 0) + 1
                         continue
-                    cursor = self._db.execute(
-                        "INSERT OR IGNORE INTO packet (node, cell, node_index, seq, ts, slot, topic, payload,"
-                        " received_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                        (packet.node, packet.cell, packet.node_index, packet.seq, packet.ts, packet.slot,
-                         packet.topic, packet.payload, message.received_at),
-                    )
-                    if cursor.rowcount == 1:
+                    inserted = self._insert(packet, message)
+                    if inserted is None:
+                        kinds["store"] = kinds.get("store", 0) + 1
+                        unstored += 1
+                    elif inserted:
                         new.append(packet)
                     else:
                         duplicates += 1
                 self._db.execute("COMMIT")
             except BaseException:
                 self._db.execute("ROLLBACK")
+                self._quarantine_rows = self._scalar_unlocked("SELECT COUNT(*) FROM quarantine")
                 raise
-        return StoreOutcome(tuple(new), duplicates, quarantined)
+        return StoreOutcome(tuple(new), duplicates, sum(kinds.values()), kinds, unstored)
+
+    def _insert(self, packet: IotPacket, message: Received) -> bool | None:
+        """True: stored; False: a copy of a stored packet; None: the store refused this packet (it is
+        quarantined). A store that cannot write at all raises (sqlite3.OperationalError, or the
+        quarantine failing too), and the caller's batch fails."""
+        self._db.execute("SAVEPOINT packet")
+        try:
+            cursor = self._db.execute(
+                "INSERT OR IGNORE INTO packet (node, cell, node_index, seq, ts, slot, topic, payload,"
+                " received_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (packet.node, packet.cell, packet.node_index, packet.seq, packet.ts, packet.slot,
+                 packet.topic, packet.payload, message.received_at),
+            )
+        except sqlite3.OperationalError:
+            raise
+        except (sqlite3.Error, OverflowError, ValueError, TypeError) as error:
+            self._db.execute("ROLLBACK TO packet")
+            self._db.execute("RELEASE packet")
+            self._quarantine(message, "store", f"the store refused the packet ({error})")
+            return None
+        self._db.execute("RELEASE packet")
+        return cursor.rowcount == 1
+
+    def _quarantine(self, message: Received, kind: str, reason: str) -> None:
+        self._db.execute("INSERT INTO quarantine_count (kind, count) VALUES (?, 1) "
+                         "ON CONFLICT (kind) DO UPDATE SET count = count + 1", (kind,))
+        if self._quarantine_rows < MAX_QUARANTINE_ROWS:
+            self._db.execute(
+                "INSERT INTO quarantine (topic, payload, reason, received_at) VALUES (?, ?, ?, ?)",
+                (message.topic[:256], message.payload[:MAX_KEPT_BYTES], reason[:500], message.received_at),
+            )
+            self._quarantine_rows += 1
 
     def mark_forwarded(self, ids: Iterable[int], at: float | None = None) -> int:
         """Mark packets as acknowledged by the ground broker; returns how many were newly marked."""
@@ -287,11 +282,22 @@ class PacketStore:
         return self._scalar("SELECT COUNT(*) FROM packet WHERE forwarded_at IS NULL")
 
     def count_quarantined(self) -> int:
-        return self._scalar("SELECT COUNT(*) FROM quarantine")
+        """Every payload ever refused (its row may not have been kept: MAX_QUARANTINE_ROWS)."""
+        return max(self._scalar("SELECT COALESCE(SUM(count), 0) FROM quarantine_count"),
+                   self._scalar("SELECT COUNT(*) FROM quarantine"))
+
+    def quarantine_counts(self) -> dict[str, int]:
+        """Refused payloads by kind (packet_check's kinds, and 'store')."""
+        with self._lock:
+            rows = self._db.execute("SELECT kind, count FROM quarantine_count ORDER BY kind").fetchall()
+        return {str(kind): int(count) for kind, count in rows}
 
     def _scalar(self, query: str) -> int:
         with self._lock:
-            return int(self._db.execute(query).fetchone()[0])
+            return self._scalar_unlocked(query)
+
+    def _scalar_unlocked(self, query: str) -> int:
+        return int(self._db.execute(query).fetchone()[0])
 
 
 def _stored(row: tuple[Any, ...]) -> StoredPacket:

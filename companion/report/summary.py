@@ -32,6 +32,10 @@ class FlightSummary:
     charges: int
     packets_stored: int
     packets_in_route_slots: int
+    packets_quarantined: int
+    """Payloads refused (not of the contract, not of this world, not authentic, or not storable)."""
+    packets_unstored: int
+    """Of those, packets of this world the store could not take: lost. A flight with any is not done."""
     realized_gain: float
     realized_gain_ci95: tuple[float, float] | None
     """From the complete battery cycles; None with fewer than two."""
@@ -55,6 +59,10 @@ class FlightSummary:
         return d
 
 
+PACKETS_LOST = "packets_lost"
+"""The outcome of a flight that went to plan but lost packets (the store refused some): not `done`."""
+
+
 def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
               packets: PacketCounting | None) -> FlightSummary:
     cycles = battery_cycles(scenario, result, packets)
@@ -69,12 +77,16 @@ def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
     as_flown = (exact_figures(scenario.with_charging_time(z_flown), policy.actions).gain
                 if z_flown is not None else None)
     stream = result.stream
+    quarantined = packets.quarantined_count() if packets is not None else 0
+    unstored = packets.unstored_count() if packets is not None else 0
     return FlightSummary(
         slots=slots,
         route_slots=route_slots,
         charges=result.charges,
         packets_stored=packets.stored_count() if packets is not None else 0,
         packets_in_route_slots=sum(c.cycle.packets for c in cycles),
+        packets_quarantined=quarantined,
+        packets_unstored=unstored,
         realized_gain=reward / slots if slots else 0.0,
         realized_gain_ci95=estimate.ci95,
         expected_gain=exact_figures(scenario, policy.actions).gain,
@@ -86,7 +98,7 @@ def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
         setpoint_autopilot_hz=stream.autopilot_hz if stream else 0.0,
         setpoint_max_gap_ms=stream.max_gap_ms if stream else 0.0,
         setpoint_jitter_ms=stream.jitter_ms if stream else 0.0,
-        outcome=result.outcome,
+        outcome=PACKETS_LOST if result.outcome == "done" and unstored else result.outcome,
         cycles=[c.to_dict() for c in cycles],
     )
 

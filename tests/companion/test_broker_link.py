@@ -21,8 +21,9 @@ def test_parses_the_urls_a_user_types(url: str, address: BrokerAddress) -> None:
 @pytest.mark.parametrize(("url", "says"), [
     ("http://host:80", "scheme 'http' is not one of"),
     ("mqtt://:1883", "no host"),
-    ("mqtt://host:port", "Port could not be cast"),
-    ("mqtt://host:1883/topic", "a path or query is not supported"),
+    ("mqtt://host:port", "the port is not a number in 1..65535"),
+    ("mqtt://host:1883/topic", "a path or fragment is not supported"),
+    ("mqtt://host?topic=x", "unknown option 'topic'"),
 ])
 def test_a_bad_url_is_named_with_what_is_wrong(url: str, says: str) -> None:
     with pytest.raises(BrokerUrlError) as error:

@@ -26,6 +26,14 @@ class Packets:
     def stored_count(self) -> int:
         return sum(self.per_slot.values()) + 3  # and three packets outside the flight's slots
 
+    def quarantined_count(self) -> int:
+        return self.unstored + 2
+
+    def unstored_count(self) -> int:
+        return self.unstored
+
+    unstored = 0
+
 
 def test_realized_gain_counts_every_slot_away_as_zero_and_z_as_flown_is_away_minus_one() -> None:
     policy = SpeedPolicy(fixed_speed(TINY, 1), TINY)
@@ -89,3 +97,18 @@ def test_a_flight_that_ends_away_leaves_its_last_cycle_incomplete() -> None:
     assert summary.cycles == [{"first_slot": 0, "route_slots": 1, "away_slots": 2, "reward": 6.5,
                                "packets": 2, "complete": False}]
     assert summary.realized_gain_ci95 is None
+
+
+def test_a_flight_that_lost_packets_is_not_done() -> None:
+    policy = SpeedPolicy(fixed_speed(TINY, 1), TINY)
+    records = [route_slot(TINY, 10, g=0, energy=12, level=1)]
+    packets = Packets({10: 4})
+    packets.unstored = 1
+    assert summarize(TINY, policy, FlightResult("done", records, first_slot=10, end_slot=11),
+                     Packets({10: 4})).outcome == "done"
+    summary = summarize(TINY, policy, FlightResult("done", records, first_slot=10, end_slot=11), packets)
+    assert summary.outcome == "packets_lost"
+    assert (summary.packets_quarantined, summary.packets_unstored) == (3, 1)
+    taken_over = FlightResult("pilot_takeover", records, first_slot=10, end_slot=11)
+    taken = summarize(TINY, policy, taken_over, packets)
+    assert taken.outcome == "pilot_takeover"  # a takeover stays what it is; the count says the rest

@@ -72,19 +72,21 @@ async def test_packets_are_stored_before_they_are_acknowledged(
 ) -> None:
     """While the store cannot commit, nothing is acked: the broker keeps the packets and resends them."""
     with PacketStore(tmp_path / "packets.sqlite") as store:
-        # A real failure inside SQLite: every insert aborts, as on a full or failing disk.
+        # A real failure inside SQLite: every insert aborts, as on a full or failing disk (the
+        # quarantine too: a packet the store alone refuses is quarantined and acked instead).
         breaker = sqlite3.connect(tmp_path / "packets.sqlite", isolation_level=None)
-        breaker.execute(
-            "CREATE TRIGGER refuse BEFORE INSERT ON packet BEGIN SELECT RAISE(ABORT, 'disk is failing'); END"
-        )
+        for table in ("packet", "quarantine"):
+            breaker.execute(f"CREATE TRIGGER refuse_{table} BEFORE INSERT ON {table} "
+                            "BEGIN SELECT RAISE(ABORT, 'disk is failing'); END")
         collector = IotCollector(store, mosquitto.url, client_id="t-before-ack", backoff=quick())
         collector.start()
         assert await collector.wait_subscribed(5)
         await publish_all(mosquitto.port, traffic(30))
-        await asyncio.sleep(1.0)  # several failing attempts and reconnections
-        assert store.count() == 0
-        assert collector.connections >= 2
-        breaker.execute("DROP TRIGGER refuse")
+        # Several failing attempts, each ending its connection.
+        assert await wait_for(lambda: collector.connections >= 3, 10)
+        assert store.count() == 0 and store.count_quarantined() == 0
+        breaker.execute("DROP TRIGGER refuse_packet")
+        breaker.execute("DROP TRIGGER refuse_quarantine")
         breaker.close()
         # Had the collector acked before storing, the broker would have nothing left to resend.
         assert await wait_for(lambda: store.count() == 30, 10)

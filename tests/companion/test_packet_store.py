@@ -62,19 +62,56 @@ def test_dedup_by_node_and_seq_and_quarantine_in_one_batch(tmp_path: Path) -> No
         assert store.quarantined()[0].reason.startswith("field 'schema' must be")
 
 
-def test_a_failed_batch_stores_nothing(tmp_path: Path) -> None:
+def test_a_store_that_cannot_write_fails_the_whole_batch(tmp_path: Path) -> None:
+    """The disk failing (here: every insert into either table refused): nothing of the batch stays,
+    so that the collector acknowledges nothing and the broker resends it all."""
     path = tmp_path / "p.sqlite"
     with PacketStore(path) as store:
         other = sqlite3.connect(path, isolation_level=None)
-        # The 4th insert of the batch fails inside SQLite; the 3 before it must not stay.
+        # The 4th insert of the batch fails inside SQLite, and so would its quarantine.
         other.execute("CREATE TRIGGER refuse BEFORE INSERT ON packet WHEN NEW.node = 'c1n0' "
                       "BEGIN SELECT RAISE(ABORT, 'refused'); END")
+        other.execute("CREATE TRIGGER refuse_too BEFORE INSERT ON quarantine "
+                      "BEGIN SELECT RAISE(ABORT, 'refused as well'); END")
         with pytest.raises(sqlite3.IntegrityError, match="refused"):
             store.store(received(traffic(10)))
-        assert store.count() == 0
+        assert store.count() == 0 and store.count_quarantined() == 0
         other.execute("DROP TRIGGER refuse")
+        other.execute("DROP TRIGGER refuse_too")
         other.close()
         assert len(store.store(received(traffic(10))).new) == 10
+
+
+def test_a_packet_the_store_refuses_is_quarantined_and_the_rest_stored(tmp_path: Path) -> None:
+    """One packet SQLite will not take (a poison packet) must not hold the batch, or every batch
+    after it, hostage: it is quarantined with its bytes and counted as unstored."""
+    path = tmp_path / "p.sqlite"
+    with PacketStore(path) as store:
+        other = sqlite3.connect(path, isolation_level=None)
+        other.execute("CREATE TRIGGER refuse BEFORE INSERT ON packet WHEN NEW.node = 'c1n0' "
+                      "BEGIN SELECT RAISE(ABORT, 'refused'); END")
+        messages = traffic(10)
+        outcome = store.store(received(messages))
+        refused = [payload for topic, payload in messages if topic == packet_topic(1, 0)]
+        assert (len(outcome.new), outcome.unstored, outcome.kinds) == (10 - len(refused), len(refused),
+                                                                       {"store": len(refused)})
+        assert store.count() == 10 - len(refused)
+        assert [q.payload for q in store.quarantined()] == refused
+        assert "the store refused the packet (refused)" in store.quarantined()[0].reason
+        other.close()
+
+
+def test_the_quarantine_is_bounded_but_every_refusal_counted(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import companion.iot.packet_store as packet_store
+
+    monkeypatch.setattr(packet_store, "MAX_QUARANTINE_ROWS", 5)
+    with PacketStore(tmp_path / "p.sqlite") as store:
+        junk = [Received("fastorslow/iot/0/0", b"x" * 5000, 1.0)] * 3 + [Received("a/b", b"{}", 1.0)] * 9
+        outcome = store.store(junk)
+        assert outcome.kinds == {"size": 3, "topic": 9} and outcome.quarantined == 12
+        assert store.count_quarantined() == 12 and store.quarantine_counts() == {"size": 3, "topic": 9}
+        kept = store.quarantined()
+        assert len(kept) == 5 and all(len(q.payload) <= packet_store.MAX_KEPT_BYTES for q in kept)
 
 
 def test_forwarded_marks_and_waiting_order(tmp_path: Path) -> None:

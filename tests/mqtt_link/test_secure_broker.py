@@ -150,7 +150,7 @@ def test_a_packet_signed_by_one_node_does_not_verify_as_another() -> None:
     ("mqtt://h:0", "the port is not a number in 1..65535"),
     ("mqtt://h:x", "the port is not a number"),
     ("http://h", "scheme 'http' is not one of"),
-    ("mqtt://", "no usable host"),
+    ("mqtt://", "no host"),
     ("mqtt://h/path", "a path or fragment is not supported"),
     ("mqtt://h?colour=red", "unknown option 'colour'"),
     ("mqtt://h?ca=/etc/hostname", "ca, cert, key and insecure need mqtts://"),
