@@ -132,6 +132,17 @@ class Link:
     def send(self, msg: Any) -> None:
         self.mav.send(msg)
 
+    def _forget_partial_message(self) -> None:
+        """A MAVLink message never spans two UDP datagrams: what a datagram left unfinished (a header
+        claiming 255 bytes, say) is garbage, and must not swallow the next datagram's messages."""
+        mav = self.mav
+        if mav.buf_len() > 0:
+            self.bad_count += 1
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+
     @property
     def refused_unsigned(self) -> int:
         """Messages dropped for a missing or bad signature (0 on an unsigned link)."""
@@ -140,6 +151,7 @@ class Link:
     def received(self, data: bytes, addr: tuple[str, int]) -> None:
         if self.down:
             return
+        self._forget_partial_message()
         try:
             messages = self.mav.parse_buffer(data) or []
         except Exception as exc:  # a peer's garbage must never stop the vehicle
