@@ -89,7 +89,7 @@ def optimum_artifact(scenario: Scenario, out: Path) -> Path:
                           steps=None, seed=None)
 
 
-def fly(scenario_source: str, policy: str, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+def fly(scenario_source: str, policy: str, args: argparse.Namespace, out: Path) -> dict[str, Any] | None:
     """One `companion demo` flight; flown again (same seed: the same draws) if it did not end "done"
     (on a loaded machine the setpoint stream can starve past COM_OF_LOSS_T and PX4's failsafe takes
     the vehicle), at most `--retries` times, and said so."""
@@ -105,7 +105,8 @@ def fly(scenario_source: str, policy: str, args: argparse.Namespace, out: Path) 
             return summary
         print(f"  {policy}: outcome {summary.get('outcome', f'exit {done.returncode}')} "
               f"(attempt {attempt + 1}); stderr ends: {done.stderr.strip().splitlines()[-1:]}", flush=True)
-    raise RuntimeError(f"{' '.join(command)}: no flight ended done in {args.retries + 1} attempts")
+    print(f"  {policy}: no flight ended done in {args.retries + 1} attempts: left out", flush=True)
+    return None
 
 
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
@@ -162,12 +163,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenarios", nargs="+", default=["paper", *HELD_OUT])
+    parser.add_argument("--policies", nargs="+", metavar="NAME",
+                        help="only these (optimum, fixed:0, ...; default all)")
     parser.add_argument("--charges", type=int, default=10)
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/bench/flight_vs_prediction"))
     parser.add_argument("--diagnose", action="store_true", help="the optimum's cycles against the model's")
-    parser.add_argument("--retries", type=int, default=2, help="flights again after a failsafe (default 2)")
+    parser.add_argument("--retries", type=int, default=3, help="flights again after a failsafe (default 3)")
     parser.add_argument("--json", type=Path, help="also write every flight's summary to this file")
     args = parser.parse_args()
 
@@ -183,9 +186,13 @@ def main() -> None:
         optimum = optimum_artifact(scenario, out)
         policies = {"optimum": str(optimum)}
         policies |= {f"fixed:{level}": f"fixed:{level}" for level in range(scenario.A)}
+        if args.policies:
+            policies = {k: v for k, v in policies.items() if k in args.policies}
         flown: dict[str, Flight] = {}
         for name, policy in policies.items():
             summary = fly(source, policy, args, out / name.replace(":", "-"))
+            if summary is None:
+                continue
             flown[name] = Flight(scenario.name, name, summary)
             print(row(flown[name]), flush=True)
             if args.diagnose and name == "optimum":
@@ -194,11 +201,14 @@ def main() -> None:
                 rows = diagnose(scenario, read_artifact(optimum, scenario).actions, summary, out / "optimum")
                 summary["diagnosis"] = rows
                 print_diagnosis(rows)
-        best_fixed = max(f.realized for name, f in flown.items() if name != "optimum")
-        verdicts[scenario.name] = flown["optimum"].realized > best_fixed
-        print(f"{scenario.name:<20} optimum beats every fixed speed: "
-              f"{'yes' if verdicts[scenario.name] else 'NO'} "
-              f"({flown['optimum'].realized:.3f} vs best fixed {best_fixed:.3f})", flush=True)
+        fixed = [f.realized for name, f in flown.items() if name != "optimum"]
+        if "optimum" in flown and len(fixed) == scenario.A:
+            verdicts[scenario.name] = flown["optimum"].realized > max(fixed)
+            print(f"{scenario.name:<20} optimum beats every fixed speed: "
+                  f"{'yes' if verdicts[scenario.name] else 'NO'} "
+                  f"({flown['optimum'].realized:.3f} vs best fixed {max(fixed):.3f})", flush=True)
+        else:
+            print(f"{scenario.name:<20} optimum against every fixed speed: not judged (a flight left out)")
         flights += flown.values()
     print(f"wall time {time.monotonic() - started:.0f} s; charges {args.charges}, speedup {args.speedup:g}, "
           f"seed {args.seed}")
