@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, settings
 from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
+from postgres_server import PostgresServer
 from mqtt_security import BrokerSecurity
 
 # The fuzz suites (test_fuzz_*.py): bounded and derandomized by default, so that CI runs the same
@@ -24,13 +25,15 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 @pytest.fixture
 def mosquitto_factory(tmp_path: Path) -> Iterator[Callable[..., MosquittoBroker]]:
-    """Start real mosquitto brokers: `mosquitto_factory(persistence=False)`; all are stopped at the end."""
+    """Start real mosquitto brokers: `mosquitto_factory(persistence=False, extra=[config lines])`; all are
+    stopped at the end."""
     brokers: list[MosquittoBroker] = []
 
-    def start(*, persistence: bool = False, security: BrokerSecurity | None = None) -> MosquittoBroker:
+    def start(*, persistence: bool = False, security: BrokerSecurity | None = None,
+              extra: list[str] | None = None) -> MosquittoBroker:
         directory = tmp_path / f"mosquitto-{len(brokers)}"
         directory.mkdir()
-        broker = MosquittoBroker(directory, persistence=persistence, security=security)
+        broker = MosquittoBroker(directory, persistence=persistence, security=security, extra=extra)
         brokers.append(broker)
         broker.start()
         return broker
@@ -79,3 +82,17 @@ def mock_autopilot_factory(tmp_path: Path) -> Iterator[Callable[..., MockAutopil
     yield start
     for mock in mocks:
         mock.stop()
+
+
+@pytest.fixture(scope="session")
+def postgres_server() -> Iterator[PostgresServer]:
+    """One throwaway PostgreSQL 15 (initdb + pg_ctl in a temp dir) for the whole test session."""
+    server = PostgresServer().start()
+    yield server
+    server.cleanup()
+
+
+@pytest.fixture
+def postgres_url(postgres_server: PostgresServer) -> str:
+    """The URL of a fresh, empty database on the session's PostgreSQL."""
+    return postgres_server.new_database()

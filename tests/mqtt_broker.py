@@ -37,7 +37,7 @@ class MosquittoBroker:
     host = "127.0.0.1"
 
     def __init__(self, directory: Path, *, persistence: bool = False, port: int | None = None,
-                 security: BrokerSecurity | None = None) -> None:
+                 security: BrokerSecurity | None = None, extra: list[str] | None = None) -> None:
         self.directory = directory
         self.port = port if port is not None else free_port("tcp")
         self.persistence = persistence
@@ -57,6 +57,7 @@ class MosquittoBroker:
         ]
         if persistence:
             lines += [f"persistence_location {directory}/", "persistence_file mosquitto.db"]
+        lines += extra or []  # more of mosquitto.conf, e.g. a ground station's queue limits
         self.config.write_text("\n".join(lines) + "\n")
 
     @property

@@ -1,0 +1,68 @@
+"""The ground's MQTT broker address and client (MQTT 3.1.1, as the companions speak)."""
+
+from __future__ import annotations
+
+import random
+import ssl
+from dataclasses import dataclass
+from urllib.parse import urlsplit
+
+import aiomqtt
+
+DEFAULT_PORTS = {"mqtt": 1883, "tcp": 1883, "mqtts": 8883, "ssl": 8883}
+
+
+class BrokerUrlError(ValueError):
+    """An MQTT URL the ground cannot use; the message names the URL and what is wrong."""
+
+
+@dataclass(frozen=True)
+class BrokerAddress:
+    host: str
+    port: int
+    tls: bool = False
+
+    @classmethod
+    def parse(cls, url: str) -> BrokerAddress:
+        parts = urlsplit(url if "://" in url else f"mqtt://{url}")
+        if parts.scheme not in DEFAULT_PORTS:
+            raise BrokerUrlError(f"MQTT URL {url!r}: scheme {parts.scheme!r} is not one of "
+                                 f"{sorted(DEFAULT_PORTS)}")
+        if not parts.hostname:
+            raise BrokerUrlError(f"MQTT URL {url!r}: no host (expected mqtt://host:port)")
+        try:
+            port = parts.port or DEFAULT_PORTS[parts.scheme]
+        except ValueError as error:
+            raise BrokerUrlError(f"MQTT URL {url!r}: {error}") from None
+        if parts.path not in ("", "/") or parts.query:
+            raise BrokerUrlError(f"MQTT URL {url!r}: a path or query is not supported")
+        return cls(parts.hostname, port, tls=parts.scheme in ("mqtts", "ssl"))
+
+    @property
+    def url(self) -> str:
+        return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
+
+    def client(self, identifier: str, *, persistent_session: bool, keepalive: int = 10) -> aiomqtt.Client:
+        """A client of this broker; `persistent_session`: clean_session=False, the broker keeps our
+        subscriptions and queues QoS 1 messages while we are away."""
+        return aiomqtt.Client(self.host, self.port, identifier=identifier,
+                              protocol=aiomqtt.ProtocolVersion.V311, clean_session=not persistent_session,
+                              keepalive=keepalive, timeout=5.0,
+                              tls_context=ssl.create_default_context() if self.tls else None)
+
+
+@dataclass
+class Backoff:
+    """Exponential reconnect delays with jitter, `first` doubling up to `longest` seconds."""
+
+    first: float = 0.2
+    longest: float = 5.0
+    _next: float = 0.0
+
+    def delay(self) -> float:
+        current = self._next or self.first
+        self._next = min(current * 2.0, self.longest)
+        return current * random.uniform(0.8, 1.2)
+
+    def reset(self) -> None:
+        self._next = 0.0
