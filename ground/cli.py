@@ -91,20 +91,20 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"ground: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     try:
+        sock = listen(host, port)
+    except OSError as error:
+        print(f"ground: error: --http {args.http}: cannot listen ({error.strerror or error})",
+              file=sys.stderr)
+        return EXIT_USAGE
+    try:
         writer = open_database(database)
         applied = writer.migrate()
     except DatabaseError as error:
+        sock.close()
         print(f"ground: error: {error}", file=sys.stderr)
         return EXIT_USAGE if "newer than" in str(error) else EXIT_FAILED
     if applied:
         LOG.info("database %s: migrations %s applied", database.redacted, applied)
-    try:
-        sock = listen(host, port)
-    except OSError as error:
-        writer.close()
-        print(f"ground: error: --http {args.http}: cannot listen ({error.strerror or error})",
-              file=sys.stderr)
-        return EXIT_USAGE
     bound = sock.getsockname()
     url = f"http://{host if ':' not in host else f'[{host}]'}:{bound[1]}/"
     print(f"ground: dashboard at {url} (MQTT {broker.url}, database {database.redacted})", flush=True)
@@ -115,11 +115,11 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     try:
+        if not args.out.parent.is_dir():
+            raise UsageError(f"--out {str(args.out)!r}: no directory {str(args.out.parent)!r}")
         database = DatabaseUrl.parse(args.db)
         if database.path is not None and not database.path.exists():
             raise DatabaseUrlError(f"--db {args.db!r}: no such file {str(database.path)!r}")
-        if not args.out.parent.is_dir():
-            raise UsageError(f"--out {str(args.out)!r}: no directory {str(args.out.parent)!r}")
     except (DatabaseUrlError, UsageError) as error:
         print(f"ground: error: {error}", file=sys.stderr)
         return EXIT_USAGE

@@ -39,7 +39,8 @@ class PostgresDatabase(Database):
             self._db = psycopg.connect(url.url, connect_timeout=int(connect_timeout_s),
                                        application_name="fastorslow-ground")
         except psycopg.Error as error:
-            raise DatabaseError(f"{url.redacted}: cannot connect ({str(error).strip()})") from None
+            reason = " ".join(str(error).split())  # one line (libpq puts hints on lines of their own)
+            raise DatabaseError(f"{url.redacted}: cannot connect ({reason})") from None
 
     def _execute(self, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
         cursor = self._db.execute(sql.replace("?", "%s"), tuple(params) or None)

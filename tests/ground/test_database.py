@@ -31,7 +31,7 @@ def test_each_packet_is_stored_once_whatever_arrives_twice(database_url: str) ->
         assert db.query("SELECT COUNT(*) FROM (SELECT DISTINCT uav, node, seq FROM packet) AS d")[0][0] == 7
 
 
-def test_statuses_slots_and_events_are_stored_and_a_resent_one_is_not_counted_twice(database_url: str) -> None:
+def test_statuses_slots_and_events_are_stored_and_a_resent_one_not_twice(database_url: str) -> None:
     with open_database(database_url) as db:
         db.migrate()
         records = [parse(*status_message("u1", "online")), parse(*slot_message("u1", 3, speed_level=1)),
