@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import random
-import ssl
 from dataclasses import dataclass
 from urllib.parse import urlsplit
-
-import aiomqtt
 
 DEFAULT_PORTS = {"mqtt": 1883, "tcp": 1883, "mqtts": 8883, "ssl": 8883}
 
@@ -41,15 +38,6 @@ class BrokerAddress:
     @property
     def url(self) -> str:
         return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
-
-    def client(self, identifier: str, *, persistent_session: bool, keepalive: int = 10) -> aiomqtt.Client:
-        """A client of this broker; `persistent_session`: clean_session=False, the broker keeps our
-        subscriptions and queues QoS 1 messages while we are away."""
-        return aiomqtt.Client(self.host, self.port, identifier=identifier,
-                              protocol=aiomqtt.ProtocolVersion.V311, clean_session=not persistent_session,
-                              keepalive=keepalive, timeout=5.0,
-                              tls_context=ssl.create_default_context() if self.tls else None)
-
 
 @dataclass
 class Backoff:

@@ -2,11 +2,10 @@
 
 The session is persistent (a fixed client id, clean_session=False, QoS 1 subscriptions), so what the
 broker delivered without getting our ack, and what arrived while we were away, is sent again when
-we reconnect; the database keeps the first copy of each packet (unique uav, node, seq). aiomqtt 2.5
-acks a QoS 1 message as soon as paho-mqtt underneath has handed it over, i.e. before we stored it,
-unless paho is told otherwise: `manual_ack_set(True)` (the one private access, `client._client`),
-then `ack(mid, qos)` after the commit. Hence a packet the broker holds for us is either in the
-database or still held by the broker, whatever happens to this process or to the database.
+we reconnect; the database keeps the first copy of each packet (unique uav, node, seq). The PUBACKs
+go out only after the commit (`mqtt_session.py` says why the ground speaks MQTT itself rather than
+through aiomqtt). Hence a packet the broker holds for us is either in the database or still held by
+the broker, whatever happens to this process or to the database.
 
 If the database cannot commit, nothing of the batch is acked: the ingest drops the MQTT connection,
 reopens the database, and reconnects after a backoff; the broker sends the batch again.
@@ -22,12 +21,12 @@ import sqlite3
 import time
 from collections.abc import Callable
 
-import aiomqtt
 import psycopg
 
 from ground.broker import Backoff, BrokerAddress
 from ground.db.database import Database, DatabaseError, Stored
-from ground.messages import SUBSCRIPTIONS, parse
+from ground.messages import SUBSCRIPTIONS, Record, parse
+from ground.mqtt_session import MqttSession, MqttSessionError
 
 LOG = logging.getLogger(__name__)
 DEFAULT_CLIENT_ID = "fastorslow-ground"
@@ -43,8 +42,10 @@ class Ingest:
         share: str | None = None,
         on_stored: Callable[[Stored], None] | None = None,
         batch_limit: int = 5000,
+        keepalive: int = 10,
         backoff: Backoff | None = None,
     ) -> None:
+        self.keepalive = keepalive
         self.open_database = open_database
         self.broker = broker
         self.client_id = client_id
@@ -71,7 +72,7 @@ class Ingest:
                     if self.database is None:
                         self.database = await asyncio.to_thread(self.open_database)
                     await self._session()
-                except aiomqtt.MqttError as error:
+                except MqttSessionError as error:
                     LOG.warning("ground ingest: broker %s: %s", self.broker.url, error)
                 except (DatabaseError, psycopg.Error, sqlite3.Error) as error:
                     LOG.error("ground ingest: the database failed (%s); nothing of the batch was acked, "
@@ -93,49 +94,35 @@ class Ingest:
                 LOG.debug("ground ingest: closing the database: %s", error)
 
     async def _session(self) -> None:
-        client = self.broker.client(self.client_id, persistent_session=True)
-        paho = client._client
-        paho.manual_ack_set(True)
-        # Batches of in-flight messages are the normal case here: no warning for them.
-        client.pending_calls_threshold = 1_000_000
+        session = await MqttSession.connect(self.broker, self.client_id, parse, keepalive=self.keepalive)
         try:
-            async with client:
-                # Consume before the SUBACK: a broker holding messages queued for our session may send
-                # them first and wait for their acks before it answers the SUBSCRIBE.
-                consuming = asyncio.create_task(self._consume(client))
-                try:
-                    await client.subscribe([(topic, 1) for topic in self.topics])
-                    self.connections += 1
-                    self.subscribed.set()
-                    self.backoff.reset()
-                    LOG.info("ground ingest: subscribed to %s at %s", ", ".join(self.topics), self.broker.url)
-                    await consuming
-                finally:
-                    consuming.cancel()
-                    await asyncio.gather(consuming, return_exceptions=True)
+            # Store before the SUBACK: a broker holding messages queued for our session may send them
+            # first and wait for their acks before it answers the SUBSCRIBE.
+            storing = asyncio.create_task(self._store(session))
+            try:
+                await session.subscribe([(topic, 1) for topic in self.topics])
+                self.connections += 1
+                self.subscribed.set()
+                self.backoff.reset()
+                LOG.info("ground ingest: subscribed to %s at %s", ", ".join(self.topics), self.broker.url)
+                await storing
+            finally:
+                storing.cancel()
+                await asyncio.gather(storing, return_exceptions=True)
         finally:
-            ended = client._disconnected
-            if ended.done() and not ended.cancelled():
-                ended.exception()  # retrieved: we handle a dropped link by reconnecting
+            await session.close()
 
-    async def _consume(self, client: aiomqtt.Client) -> None:
-        paho = client._client
-        messages = client.messages
+    async def _store(self, session: MqttSession[Record]) -> None:
         database = self.database
         assert database is not None
-        async for first in messages:
-            batch = [first]
-            # Whatever queued up meanwhile goes into the same transaction.
-            while len(messages) > 0 and len(batch) < self.batch_limit:
-                batch.append(await anext(messages))
-            records = [parse(m.topic.value, _payload_bytes(m.payload)) for m in batch]
+        while True:
+            # Whatever arrived meanwhile, already decoded, goes into one transaction.
+            batch = await session.take(self.batch_limit)
             started = time.perf_counter()
-            stored = await asyncio.to_thread(database.store, records)
+            stored = await asyncio.to_thread(database.store, [delivery.item for delivery in batch])
             self.last_commit_s = time.perf_counter() - started
-            for message in batch:
-                if message.qos > 0:
-                    # If the link is gone the ack fails; the broker resends and the database ignores it.
-                    paho.ack(message.mid, message.qos)
+            # Committed: now, and only now, the broker may forget these messages.
+            await session.ack(batch)
             self.batches += 1
             self.packets_stored += stored.new_packets
             self.duplicates += stored.duplicates
@@ -147,11 +134,3 @@ class Ingest:
                     self.on_stored(stored)
                 except Exception:  # the live view is a by-product: ingest goes on whatever it does
                     LOG.exception("ground ingest: updating the live view failed")
-
-
-def _payload_bytes(payload: object) -> bytes:
-    if isinstance(payload, bytes | bytearray):
-        return bytes(payload)
-    if payload is None:
-        return b""
-    return str(payload).encode()

@@ -58,7 +58,7 @@ class Packet:
     forwarded_at: float
     """The companion's wall clock when it forwarded the packet (the envelope's `ts`)."""
     payload: str
-    """The node's packet, as JSON text."""
+    """The message as received (the companion's envelope around the node's packet), JSON text."""
 
 
 @dataclass(frozen=True)
@@ -121,9 +121,10 @@ def _parse(topic: str, payload: bytes) -> Packet | Status | SlotReport | Event:
     if len(payload) > MAX_PAYLOAD:
         raise MalformedMessageError(f"payload of {len(payload)} bytes (at most {MAX_PAYLOAD})")
     try:
-        document = json.loads(payload)
+        text = payload.decode("utf-8")
+        document = json.loads(text)
     except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise MalformedMessageError(f"payload is not JSON: {error}") from None
+        raise MalformedMessageError(f"payload is not JSON in UTF-8: {error}") from None
     if not isinstance(document, dict):
         raise MalformedMessageError(f"payload is a JSON {type(document).__name__}, not an object")
     if document.get("schema") != SCHEMAS[leaf]:
@@ -133,13 +134,12 @@ def _parse(topic: str, payload: bytes) -> Packet | Status | SlotReport | Event:
         raise MalformedMessageError(f"field 'uav_id' is {document.get('uav_id')!r}, the topic says {uav!r}")
     ts = _number(document, "ts")
     if leaf == "data":
-        return _packet(uav, ts, document)
+        return _packet(uav, ts, document, text)
     if leaf == "status":
         state = document.get("state")
         if state not in STATUS_STATES:
             raise MalformedMessageError(f"field 'state' must be one of {STATUS_STATES}, got {state!r}")
         return Status(uav, str(state), ts)
-    text = json.dumps(document, separators=(",", ":"))
     if leaf == "slot":
         kind = _text(document, "kind")
         return SlotReport(uav, ts, _count(document, "slot"), kind, _optional_count(document, "speed_level"),
@@ -152,7 +152,7 @@ def _parse(topic: str, payload: bytes) -> Packet | Status | SlotReport | Event:
     return Event(uav, ts, kind, phase, text)
 
 
-def _packet(uav: str, ts: float, document: dict[str, Any]) -> Packet:
+def _packet(uav: str, ts: float, document: dict[str, Any], text: str) -> Packet:
     packet = document.get("packet")
     if not isinstance(packet, dict):
         raise MalformedMessageError(f"field 'packet' must be an object, got {type(packet).__name__}")
@@ -167,7 +167,7 @@ def _packet(uav: str, ts: float, document: dict[str, Any]) -> Packet:
                                     f"{node_index} make c{cell}n{node_index}")
     return Packet(uav, str(node), cell, node_index, _count(packet, "seq", "packet field"),
                   _number(packet, "ts", "packet field"), _count(packet, "slot", "packet field"),
-                  _optional_number(document, "received_at"), ts, json.dumps(packet, separators=(",", ":")))
+                  _optional_number(document, "received_at"), ts, text)
 
 
 def _number(document: dict[str, Any], key: str, where: str = "field") -> float:
