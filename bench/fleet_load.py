@@ -20,17 +20,18 @@ import paho.mqtt.client as mqtt
 
 
 def data(uav: str, cell: int, node: int, seq: int, slot: int) -> bytes:
-    packet = {"schema": "fast-or-slow/iot-packet/1", "node": f"c{cell}n{node}", "cell": cell, "node_index": node,
-              "seq": seq, "ts": float(slot), "slot": slot}
+    packet = {"schema": "fast-or-slow/iot-packet/1", "node": f"c{cell}n{node}", "cell": cell,
+              "node_index": node, "seq": seq, "ts": float(slot), "slot": slot}
     now = time.time()
     return json.dumps({"schema": "fast-or-slow/uav-data/1", "uav_id": uav, "ts": now, "received_at": now,
                        "packet": packet}, separators=(",", ":")).encode()
 
 
 def slot_report(uav: str, slot: int, level: int, along_m: float) -> bytes:
-    return json.dumps({"schema": "fast-or-slow/uav-slot/1", "uav_id": uav, "ts": time.time(), "slot": slot,
-                       "autopilot_time_s": float(slot), "kind": "route", "cell": int(along_m // 60) % 4,
-                       "energy": 100, "speed_level": level, "along_m": along_m}, separators=(",", ":")).encode()
+    report = {"schema": "fast-or-slow/uav-slot/1", "uav_id": uav, "ts": time.time(), "slot": slot,
+              "autopilot_time_s": float(slot), "kind": "route", "cell": int(along_m // 60) % 4,
+              "energy": 100, "speed_level": level, "along_m": along_m}
+    return json.dumps(report, separators=(",", ":")).encode()
 
 
 def main() -> None:
@@ -57,8 +58,8 @@ def main() -> None:
         for i in range(args.flood):
             uav = uavs[i % len(uavs)]
             k = i // len(uavs)
-            infos.append(client.publish(f"fastorslow/uav/{uav}/data", data(uav, k % 4, (k // 4) % 16, k // 64, k),
-                                        qos=1))
+            payload = data(uav, k % 4, (k // 4) % 16, k // 64, k)
+            infos.append(client.publish(f"fastorslow/uav/{uav}/data", payload, qos=1))
         packets = args.flood
     else:
         seq: dict[tuple[str, int], int] = {}
@@ -77,7 +78,8 @@ def main() -> None:
                     cell, index = int(along // 60) % 4, node % 16
                     n = seq.get((uav, index), 0)
                     seq[(uav, index)] = n + 1
-                    infos.append(client.publish(f"fastorslow/uav/{uav}/data", data(uav, cell, index, n, slot), qos=1))
+                    payload = data(uav, cell, index, n, slot)
+                    infos.append(client.publish(f"fastorslow/uav/{uav}/data", payload, qos=1))
                     packets += 1
             slot += 1
             delay = started + slot / args.slots_per_s - time.monotonic()

@@ -83,7 +83,8 @@ def wait(condition: Callable[[], bool], timeout: float, what: str, poll: float =
 
 class Ground:
     def __init__(self, port: int, db: str, directory: Path) -> None:
-        self.args = [sys.executable, "-m", "ground", "serve", "--mqtt", f"mqtt://127.0.0.1:{port}", "--db", db,
+        self.args = [sys.executable, "-m", "ground", "serve", "--mqtt", f"mqtt://127.0.0.1:{port}",
+                     "--db", db,
                      "--http", "127.0.0.1:0"]
         self.directory = directory
         self.process: subprocess.Popen[bytes] | None = None
@@ -104,7 +105,8 @@ class Ground:
 
 
 def load(port: int, *args: str) -> dict[str, float]:
-    result = subprocess.run([sys.executable, str(ROOT / "bench" / "fleet_load.py"), "--port", str(port), *args],
+    command = [sys.executable, str(ROOT / "bench" / "fleet_load.py"), "--port", str(port), *args]
+    result = subprocess.run(command,
                             capture_output=True, text=True, check=True, timeout=600)
     document: dict[str, float] = json.loads(result.stdout.strip().splitlines()[-1])
     return document
@@ -173,7 +175,8 @@ def keeps_up(url: str, uavs: int, directory: Path, duration: float = 10.0) -> tu
     try:
         with open_database(url) as db:
             before = count(db)
-            published = load(broker.port, "--uavs", str(uavs), "--duration", str(duration), "--prefix", f"n{uavs}-")
+            published = load(broker.port, "--uavs", str(uavs), "--duration", str(duration),
+                             "--prefix", f"n{uavs}-")
             acked = time.monotonic()
             target = before + published["packets"]
             try:
@@ -194,6 +197,10 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-back
                   "--disable-component-update", "--disable-sync", "--no-first-run"]
 
 
+def listed(rates: list[float]) -> str:
+    return ", ".join(f"{rate:,.0f}" for rate in rates)
+
+
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
@@ -212,7 +219,7 @@ def main() -> None:
         print("1. store rate, Database.store in batches of 1000 (packets/s, median of runs)")
         for name, new in engines.items():
             rates = [store_rate(new(), 20000) for _ in range(args.runs)]
-            print(f"   {name:<10} {statistics.median(rates):>9,.0f}   runs: {', '.join(f'{r:,.0f}' for r in rates)}")
+            print(f"   {name:<10} {statistics.median(rates):>9,.0f}   runs: {listed(rates)}")
         print(f"2. ingest rate, mosquitto -> ground serve -> database, {args.packets} queued packets "
               "(packets/s, median of runs)")
         for name, new in engines.items():
@@ -221,7 +228,7 @@ def main() -> None:
                 directory = work / f"ingest-{name}-{run}"
                 directory.mkdir()
                 rates.append(ingest_rate(new(), args.packets, directory))
-            print(f"   {name:<10} {statistics.median(rates):>9,.0f}   runs: {', '.join(f'{r:,.0f}' for r in rates)}")
+            print(f"   {name:<10} {statistics.median(rates):>9,.0f}   runs: {listed(rates)}")
         if not args.no_browser:
             directory = work / "latency"
             directory.mkdir()
@@ -237,8 +244,9 @@ def main() -> None:
             directory = work / f"fleet-{uavs}"
             directory.mkdir()
             ok, figures = keeps_up(server.new_database(), uavs, directory)
-            print(f"   {uavs:>5} UAVs: {figures['packets_per_s']:>8,.0f} packets/s + {figures['slots_per_s']:,.0f} "
-                  f"slot reports/s offered, publisher done in {figures['publisher_s']:.1f} s, ground caught up "
+            print(f"   {uavs:>5} UAVs: {figures['packets_per_s']:>8,.0f} packets/s + "
+                  f"{figures['slots_per_s']:,.0f} slot reports/s offered, publisher done in "
+                  f"{figures['publisher_s']:.1f} s, ground caught up "
                   f"{figures['catch_up_s']:.2f} s later: {'keeps up' if ok else 'falls behind'}")
             if not ok:
                 break
