@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from ground_process import GroundProcess
 from hypothesis import HealthCheck, settings
 from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
@@ -96,3 +97,20 @@ def postgres_server() -> Iterator[PostgresServer]:
 def postgres_url(postgres_server: PostgresServer) -> str:
     """The URL of a fresh, empty database on the session's PostgreSQL."""
     return postgres_server.new_database()
+
+
+@pytest.fixture
+def ground_factory(tmp_path: Path) -> Iterator[Callable[..., GroundProcess]]:
+    """Start `ground serve` processes: `ground_factory(mqtt_url, db_url)`; all are stopped at the end."""
+    started: list[GroundProcess] = []
+
+    def start(mqtt: str, db: str, *, extra: list[str] | None = None) -> GroundProcess:
+        directory = tmp_path / f"ground-{len(started)}"
+        directory.mkdir()
+        ground = GroundProcess(directory, mqtt, db, extra=extra)
+        started.append(ground)
+        return ground.start()
+
+    yield start
+    for ground in started:
+        ground.stop()
