@@ -50,7 +50,7 @@ function drawCells(el, byCell) {
   const entries = Object.entries(byCell);
   const most = Math.max(1, ...entries.map(([, n]) => n));
   el.innerHTML = entries.map(([cell, n]) =>
-    `<div style="height:${Math.round(100 * n / most)}%" title="cell ${cell}: ${n} packets"><span>${n}</span></div>`).join("");
+    `<div style="height:${Math.round(100 * n / most)}%" title="cell ${cell}: ${n} packets"><span>${n}</span><b>cell ${cell}</b></div>`).join("");
 }
 
 function card(id) {
