@@ -41,7 +41,7 @@ from postgres_server import PostgresServer  # noqa: E402  (tests/ holds the thro
 from ground.db.database import Database, open_database  # noqa: E402
 from ground.messages import Packet  # noqa: E402
 
-GROUND_BROKER = "max_queued_messages 1000000\nmax_inflight_messages 1000\n"
+GROUND_BROKER = "max_queued_messages 1000000\nmax_inflight_messages 10000\n"
 
 
 def free_port() -> int:

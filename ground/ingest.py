@@ -124,6 +124,8 @@ class Ingest:
             # Committed: now, and only now, the broker may forget these messages.
             await session.ack(batch)
             self.batches += 1
+            LOG.debug("ground ingest: batch of %d committed, %d new packet(s)", len(batch),
+                      stored.new_packets)
             self.packets_stored += stored.new_packets
             self.duplicates += stored.duplicates
             self.quarantined += stored.quarantined

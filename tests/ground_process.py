@@ -96,7 +96,7 @@ def status_message(uav: str, state: str) -> tuple[str, bytes]:
 # What a ground station's mosquitto needs (docs/ground.md): a deep queue for the ground's persistent
 # session while it is away (the default, 1000 messages, would drop the rest), and a wide in-flight
 # window, since the ground acks only after each commit.
-GROUND_BROKER = ["max_queued_messages 1000000", "max_inflight_messages 1000"]
+GROUND_BROKER = ["max_queued_messages 1000000", "max_inflight_messages 10000"]
 
 
 def publish(port: int, messages: list[tuple[str, bytes]], *, qos: int = 1, client_id: str = "") -> None:

@@ -77,9 +77,9 @@ def _tables(key: str, blob: str) -> tuple[str, ...]:
     )
 
 
+# Only what a query uses: every index on `packet` costs each insert (bench/ground.py).
 _INDEXES = (
     "CREATE INDEX packet_uav_id ON packet (uav, id)",
-    "CREATE INDEX packet_uav_slot ON packet (uav, slot)",
     "CREATE INDEX slot_report_uav ON slot_report (uav, id)",
 )
 
@@ -87,7 +87,7 @@ MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "packets, statuses, slot reports, events and quarantined messages",
               _tables("INTEGER PRIMARY KEY", "BLOB"),
               _tables("BIGINT GENERATED ALWAYS AS IDENTITY PRIMARY KEY", "BYTEA")),
-    Migration(2, "indexes for paging one UAV's packets and counting its packets per slot",
+    Migration(2, "indexes for paging one UAV's packets and slot reports",
               _INDEXES, _INDEXES),
 )
 SCHEMA_VERSION = MIGRATIONS[-1].version

@@ -41,8 +41,8 @@ def test_the_dashboard_shows_each_uav_and_its_counts_move_while_they_fly(
         port = free_udp_port()
         companion_factory(port, tiny_policy, mqtt=onboard.url,
                           extra=["--ground-mqtt", ground_broker.url, "--uav-id", uav])
-        mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=5.0, seed=30 + i,
-                               mqtt=onboard.url)
+        mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=5.0,
+                               seed=30 + i, mqtt=onboard.url)
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1280, "height": 800})

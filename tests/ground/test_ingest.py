@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 from collections.abc import Callable
 
@@ -78,3 +79,21 @@ def test_a_broker_restart_loses_nothing_queued_for_the_ground(
     ground.start()
     wait_until(lambda: count(postgres_url) >= len(messages), 60, "the queued packets after the restart")
     assert count(postgres_url) == distinct(postgres_url) == len(messages)
+
+
+def test_two_grounds_sharing_a_subscription_store_every_packet_once(
+    postgres_url: str, mosquitto_factory: Callable[..., MosquittoBroker],
+    ground_factory: Callable[..., GroundProcess],
+) -> None:
+    broker = mosquitto_factory(extra=GROUND_BROKER)
+    # Each its own session, both in the share group "fleet".
+    grounds = [ground_factory(broker.url, postgres_url,
+                              extra=["--share", "fleet", "--client-id", f"ground-{name}", "--verbose"])
+               for name in ("a", "b")]
+    messages = [data_message(f"u{u}", 0, node, seq, slot=seq) for u in range(4) for node in range(10)
+                for seq in range(50)]
+    publish(broker.port, messages)
+    wait_until(lambda: count(postgres_url) >= len(messages), 60, "every packet in the shared database")
+    assert count(postgres_url) == distinct(postgres_url) == len(messages)
+    for ground in grounds:  # the broker split the messages: each process committed a share
+        assert re.search(r"[1-9][0-9]* new packet", ground.stderr())
