@@ -7,13 +7,14 @@ import asyncio
 import logging
 import math
 from functools import partial
+from collections.abc import Callable
 from pathlib import Path
 
 from companion.adapt import AdaptConfig, EstimateStore, Learning
 from companion.flight.mission import FlightConfig, Mission
 from companion.flight.safety import on_stop_signals
 from companion.iot.packet_check import PacketRules
-from companion.report.summary import FlightSummary, summarize
+from companion.report.summary import FlightSummary, flight_plan, summarize
 from companion.services import MqttServices
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import VehicleError
@@ -47,7 +48,9 @@ async def fly(
         elif iot.collector is not None:
             # The last slot's packets are still on their way.
             await asyncio.sleep(mission.clock.wall_seconds(config.scenario.uav.slot_s) + 0.3)
-        return summarize(config.scenario, mission.policy, mission.result, iot.collector)
+        summary = summarize(config.scenario, mission.policy, mission.result, iot.collector)
+        iot.reporter.event("summary", summary.to_dict())
+        return summary
 
 
 def learning_for(config: FlightConfig, adapt: AdaptConfig, iot: MqttServices) -> Learning:
@@ -59,15 +62,23 @@ def learning_for(config: FlightConfig, adapt: AdaptConfig, iot: MqttServices) ->
     return learning
 
 
-async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, adapt: AdaptConfig | None = None
-                      ) -> Mission:
-    """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome."""
+async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, adapt: AdaptConfig | None = None,
+                      *, register: Callable[[Mission], None] | None = None) -> Mission:
+    """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome.
+
+    SIGINT and SIGTERM stop it, unless the caller `register`s it instead (a caller flying several
+    missions at once, which stops them all on a signal itself)."""
     vehicle = MavsdkVehicle(config.system_id)
     learning = learning_for(config, adapt, iot) if adapt is not None else None
     mission = Mission(config, vehicle, iot.reporter, iot.collector, learning)
     if iot.collector is not None:
         iot.collector.follow_clock(partial(current_slot, mission.clock, config.scenario.uav.slot_s))
-    on_stop_signals(mission.stop)
+    if register is None:
+        on_stop_signals(mission.stop)
+    else:
+        register(mission)
+    # What a ground station needs to draw this flight and judge it (docs/ground.md, "The plan event").
+    iot.reporter.event("plan", flight_plan(config.scenario, mission.policy))
     connecting = asyncio.ensure_future(vehicle.connect(connect))
     try:
         # A signal while waiting for the autopilot ends the wait too.

@@ -24,7 +24,9 @@ class MqttServices:
     def __init__(self, mqtt: str | None, *, uav_id: str, store: Path, ground_mqtt: str | None = None,
                  rules: PacketRules | None = None) -> None:
         self.mqtt = mqtt
-        self.reporter = Reporter(mqtt, uav_id=uav_id)
+        # The reports (status, slots, events) are for the ground: they go where the packets are
+        # forwarded, when a ground broker is named, and to the nodes' broker otherwise.
+        self.reporter = Reporter(ground_mqtt or mqtt, uav_id=uav_id)
         self.store = PacketStore(store) if mqtt is not None else None
         self.collector = (IotCollector(self.store, mqtt, client_id=f"fastorslow-{uav_id}-iot", rules=rules)
                           if self.store is not None and mqtt is not None else None)

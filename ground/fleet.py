@@ -136,8 +136,8 @@ class Fleet:
             if view._first_route_slot is None or report.slot < view._first_route_slot:
                 view._first_route_slot = report.slot
             view.state = "route"
-        elif report.kind in ("depleted", "away") and view.state != "charging":
-            view.state = "away"
+        # A depleted or away slot does not set the state: the return-to-charge events do, as they
+        # happen (the away slots are reported all at once, when the UAV is back on the route).
         view.speed_level = report.speed_level
         if report.energy is not None:
             view.energy = report.energy
@@ -167,6 +167,10 @@ class Fleet:
             elif event.phase == "resumed":
                 view.charges += 1
                 view.state = "route"
+        elif event.kind == "summary":  # the companion's own summary once the flight is over
+            gain = fields.get("expected_gain_as_flown")
+            if isinstance(gain, int | float) and math.isfinite(gain):
+                view.expected_gain_as_flown = float(gain)
         elif event.kind == "flight_end":
             view.outcome = str(fields.get("outcome"))[:64]
             charges = fields.get("charges")

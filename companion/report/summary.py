@@ -63,6 +63,17 @@ PACKETS_LOST = "packets_lost"
 """The outcome of a flight that went to plan but lost packets (the store refused some): not `done`."""
 
 
+def flight_plan(scenario: Scenario, policy: SpeedPolicy) -> dict[str, Any]:
+    """The flight's world and promise, as the `plan` event tells a ground station: the route and the
+    station it draws, the battery and reward it counts the realized gain with, the expected gain."""
+    return {"scenario": scenario.name, "battery_units": scenario.E, "omega": scenario.reward.omega,
+            "w1": scenario.reward.w1, "w2": scenario.reward.w2, "energy_cost": list(scenario.uav.energy_cost),
+            "speeds_mps": list(scenario.uav.speeds_mps),
+            "route_ned": [list(corner) for corner in scenario.flight.route_ned],
+            "station_ned": list(scenario.flight.station_ned),
+            "expected_gain": exact_figures(scenario, policy.actions).gain}
+
+
 def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
               packets: PacketCounting | None) -> FlightSummary:
     cycles = battery_cycles(scenario, result, packets)

@@ -15,8 +15,10 @@ from pathlib import Path
 import pytest
 from companion_process import CompanionProcess, wait_until
 from ground_process import GROUND_BROKER, GroundProcess
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
+
+from companion.ports import free_port
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -38,7 +40,7 @@ def test_the_dashboard_shows_each_uav_and_its_counts_move_while_they_fly(
                             extra=["--scenario", "tiny"])
     for i, uav in enumerate(UAVS):
         onboard = mosquitto_factory()
-        port = free_udp_port()
+        port = free_port("udp")
         companion_factory(port, tiny_policy, mqtt=onboard.url,
                           extra=["--ground-mqtt", ground_broker.url, "--uav-id", uav])
         mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=5.0,
@@ -58,6 +60,13 @@ def test_the_dashboard_shows_each_uav_and_its_counts_move_while_they_fly(
         wait_until(lambda: all(packets(uav) > 0 for uav in UAVS), 60, "packets shown for every UAV")
         first = {uav: packets(uav) for uav in UAVS}
         wait_until(lambda: all(packets(uav) > first[uav] for uav in UAVS), 60, "every UAV's count to move")
+        # The companions report to the ground broker too: status, slots (and their map), events.
+        for uav in UAVS:
+            card = page.locator(f"#uav-{uav}")
+            assert card.locator("[data-field=status]").text_content() == "online"
+            assert (card.locator("[data-field=slot]").text_content() or "").isdigit()
+            assert card.locator("[data-field=state]").text_content() in ("route", "away", "charging")
+            assert card.locator("[data-field=expected_gain]").text_content() != "–"  # from its plan event
         fleet = int(page.locator("#fleet-packets").text_content() or "0")
         assert fleet >= sum(first.values())
         assert page.locator("#fleet-uavs").text_content() == str(len(UAVS))

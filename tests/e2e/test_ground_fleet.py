@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 from companion_process import CompanionProcess, wait_until
 from ground_process import GROUND_BROKER, GroundProcess
-from mock_autopilot import MockAutopilot, free_udp_port
+from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
 
+from companion.ports import free_port
 from ground.db.database import open_database
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
@@ -50,7 +51,7 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     mocks: dict[str, MockAutopilot] = {}
     for i, uav in enumerate(UAVS):
         onboard = mosquitto_factory()
-        port = free_udp_port()
+        port = free_port("udp")
         companions[uav] = companion_factory(port, tiny_policy, mqtt=onboard.url, extra=[
             "--keep-collecting", "--ground-mqtt", ground_broker.url, "--uav-id", uav])
         mocks[uav] = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
