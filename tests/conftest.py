@@ -11,8 +11,8 @@ from ground_process import GroundProcess
 from hypothesis import HealthCheck, settings
 from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
-from postgres_server import PostgresServer
 from mqtt_security import BrokerSecurity
+from postgres_server import PostgresServer
 
 # The fuzz suites (test_fuzz_*.py): bounded and derandomized by default, so that CI runs the same
 # examples every time, quickly, and a loaded machine never trips a deadline; `HYPOTHESIS_PROFILE=explore`

@@ -66,3 +66,31 @@ def test_the_demo_flies_two_battery_cycles_and_prints_its_summary_as_json(tmp_pa
     assert levels == {0}
     assert swap_slots(fixed_out) == swap_slots(out) and len(swap_slots(out)) == 2
     assert fixed["packets_stored"] == fixed["packets_published"] > 0
+    # The ground station stored every packet.
+    assert summary["ground_packets"] == summary["packets_stored"]
+    assert summary["uavs"]["uav1"]["packets_stored"] == summary["packets_stored"]
+
+
+def test_the_demo_flies_a_fleet_into_one_ground_station(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    done = subprocess.run(
+        [sys.executable, "-m", "companion", "demo", "--scenario", "tiny", "--speedup", "5", "--uavs", "2",
+         "--charges", "1", "--out", str(out), "--json"], capture_output=True, text=True, timeout=90)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    uavs = summary["uavs"]
+    assert set(uavs) == {"uav1", "uav2"}
+    for uav in uavs.values():
+        assert uav["outcome"] == "done" and uav["charges"] == 1
+        assert uav["packets_stored"] == uav["packets_published"] > 0
+    assert summary["ground_packets"] == sum(uav["packets_stored"] for uav in uavs.values())
+    assert (out / "uav1" / "flight.png").exists() and (out / "uav2" / "flight.png").exists()
+    # The dashboard's URL was said while they flew (stderr: stdout is the summary's).
+    assert f"ground station dashboard: {summary['dashboard']}" in done.stderr
+
+
+def test_a_bad_fleet_size_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    done = subprocess.run([sys.executable, "-m", "companion", "demo", "--uavs", "0", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == ["companion demo: error: --uavs 0: fly 1 to 16 UAVs"]
