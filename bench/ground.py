@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import getpass
 import json
+import os
 import signal
 import socket
 import statistics
@@ -212,6 +213,7 @@ def main() -> None:
     p.add_argument("--packets", type=int, default=30000)
     p.add_argument("--no-browser", action="store_true")
     args = p.parse_args()
+    print(f"load average at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     server = PostgresServer().start()
     work = Path(tempfile.mkdtemp(prefix="bench-ground-"))
     try:
@@ -253,6 +255,7 @@ def main() -> None:
             best = uavs
             uavs *= 2
         print(f"   most UAVs kept up with: {best} (at the demo's 10x speed; {best * 10} flying in real time)")
+        print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     finally:
         server.cleanup()
 

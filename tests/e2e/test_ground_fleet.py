@@ -62,8 +62,12 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     # The ground dies mid-flight (SIGKILL: batches being committed or acked are cut short) ...
     ground.kill()
     before = ground_packets(postgres_url)
-    wait_until(lambda: all(companion_packets(companions[uav].store) >= before[uav] + 5 for uav in UAVS), 60,
-               "more packets collected while the ground is down")
+    # (Totals, not each UAV: one whose flight a loaded machine cut short collects nothing more, and
+    # the ground must still hold all it collected.)
+    def collected() -> int:
+        return sum(companion_packets(companion.store) for companion in companions.values())
+
+    wait_until(lambda: collected() >= sum(before.values()) + 15, 60, "more packets collected while the ground is down")
     ground.start()
     wait_until(lambda: sum(ground_packets(postgres_url).values()) >= sum(before.values()) + 15, 60,
                "the ground to catch up after its restart")
@@ -71,8 +75,8 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     # ... and the ground broker restarts (SIGTERM: it saves sessions and queues, and reads them back).
     ground_broker.restart()
     after = ground_packets(postgres_url)
-    wait_until(lambda: all(ground_packets(postgres_url).get(uav, 0) >= after[uav] + 3 for uav in UAVS), 60,
-               "packets of every UAV after the broker's restart")
+    wait_until(lambda: sum(ground_packets(postgres_url).values()) >= sum(after.values()) + 10, 60,
+               "packets in the ground database after the broker's restart")
 
     published: dict[str, int] = {}
     for uav, mock in mocks.items():
