@@ -67,7 +67,8 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     def collected() -> int:
         return sum(companion_packets(companion.store) for companion in companions.values())
 
-    wait_until(lambda: collected() >= sum(before.values()) + 15, 60, "more packets collected while the ground is down")
+    wait_until(lambda: collected() >= sum(before.values()) + 15, 60,
+               "more packets collected while the ground is down")
     ground.start()
     wait_until(lambda: sum(ground_packets(postgres_url).values()) >= sum(before.values()) + 15, 60,
                "the ground to catch up after its restart")
