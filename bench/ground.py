@@ -190,12 +190,21 @@ def keeps_up(url: str, uavs: int, directory: Path, duration: float = 10.0) -> tu
         broker.stop()
     schedule_kept = published["offered_s"] <= duration * 1.05 and published["acked_s"] <= duration + 2.0
     figures = {"packets_per_s": published["packets"] / duration, "slots_per_s": published["slots"] / duration,
-               "catch_up_s": lag, "publisher_s": published["acked_s"]}
+               "catch_up_s": lag, "publisher_s": published["acked_s"], "schedule_kept": schedule_kept}
     return schedule_kept and lag <= 2.0, figures
 
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def verdict(ok: bool, figures: dict[str, float]) -> str:
+    if ok:
+        return "keeps up"
+    if not figures["schedule_kept"]:
+        # The load generator could not publish at the fleet's rate: the limit found is its own.
+        return "the publisher fell behind its schedule (not the ground's limit)"
+    return "falls behind"
 
 
 def listed(rates: list[float]) -> str:
@@ -249,12 +258,13 @@ def main() -> None:
             print(f"   {uavs:>5} UAVs: {figures['packets_per_s']:>8,.0f} packets/s + "
                   f"{figures['slots_per_s']:,.0f} slot reports/s offered, publisher done in "
                   f"{figures['publisher_s']:.1f} s, ground caught up "
-                  f"{figures['catch_up_s']:.2f} s later: {'keeps up' if ok else 'falls behind'}")
+                  f"{figures['catch_up_s']:.2f} s later: {verdict(ok, figures)}")
             if not ok:
                 break
             best = uavs
             uavs *= 2
-        print(f"   most UAVs kept up with: {best} (at the demo's 10x speed; {best * 10} flying in real time)")
+        print(f"   most UAVs kept up with: {best} (at the demo's 10x speed; {best * 10} flying in real time)"
+              f"{'' if figures['schedule_kept'] else ', at least: the publisher was the limit'}")
         print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     finally:
         server.cleanup()
