@@ -43,23 +43,27 @@ def test_the_dashboard_shows_each_uav_and_its_counts_move_while_they_fly(
         port = free_port("udp")
         companion_factory(port, tiny_policy, mqtt=onboard.url,
                           extra=["--ground-mqtt", ground_broker.url, "--uav-id", uav])
-        mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=5.0,
+        # Speedup 3, not more: on a loaded machine a faster world starves the flights (a failsafe or a
+        # position jump ends them), and a UAV that no longer flies has no counts to move.
+        mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=3.0,
                                seed=30 + i, mqtt=onboard.url)
     with sync_playwright() as playwright:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_FLAGS)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(ground.url + "/")
 
-        def packets(uav: str) -> int:
-            text = page.locator(f"#uav-{uav} [data-field=packets]").text_content(timeout=1000) or ""
+        def shown(uav: str, field: str) -> int:
+            text = page.locator(f"#uav-{uav} [data-field={field}]").text_content(timeout=1000) or ""
             return int(text) if text.isdigit() else 0
 
-        # Every UAV gets its card, and its packet count moves: read off the page, twice.
+        # Every UAV gets its card, and its counts move: read off the page, twice.
         for uav in UAVS:
             page.wait_for_selector(f"#uav-{uav}", timeout=60_000)
-        wait_until(lambda: all(packets(uav) > 0 for uav in UAVS), 60, "packets shown for every UAV")
-        first = {uav: packets(uav) for uav in UAVS}
-        wait_until(lambda: all(packets(uav) > first[uav] for uav in UAVS), 60, "every UAV's count to move")
+        wait_until(lambda: all(shown(uav, "packets") > 0 and shown(uav, "slot") > 0 for uav in UAVS), 60,
+                   "packets and a slot shown for every UAV")
+        first = {uav: (shown(uav, "packets"), shown(uav, "slot")) for uav in UAVS}
+        wait_until(lambda: all(shown(uav, "packets") > first[uav][0] and shown(uav, "slot") > first[uav][1]
+                               for uav in UAVS), 60, "every UAV's packets and slot to move")
         # The companions report to the ground broker too: status, slots (and their map), events.
         for uav in UAVS:
             card = page.locator(f"#uav-{uav}")
@@ -68,7 +72,7 @@ def test_the_dashboard_shows_each_uav_and_its_counts_move_while_they_fly(
             assert card.locator("[data-field=state]").text_content() in ("route", "away", "charging")
             assert card.locator("[data-field=expected_gain]").text_content() != "–"  # from its plan event
         fleet = int(page.locator("#fleet-packets").text_content() or "0")
-        assert fleet >= sum(first.values())
+        assert fleet >= sum(packets for packets, _ in first.values())
         assert page.locator("#fleet-uavs").text_content() == str(len(UAVS))
         assert page.locator("#link").text_content() == "live"
         shot = tmp_path / "ground-dashboard.png"
