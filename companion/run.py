@@ -6,8 +6,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from functools import partial
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from companion.adapt import AdaptConfig, EstimateStore, Learning
