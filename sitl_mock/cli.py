@@ -88,10 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the vehicle boots on the ground (home): the station or the first route corner")
     p.add_argument("--duration", type=_number(0.0, 1e9, low_open=True), metavar="S",
                    help="stop after S world seconds")
-    p.add_argument("--local-origin", choices=["boot", "scenario"], default="scenario",
+    p.add_argument("--local-origin", choices=["boot", "scenario"], default="boot",
                    help="LOCAL_POSITION_NED's origin: where the vehicle boots, as EKF2 sets it (default), "
                         "or the scenario's frame")
-    p.add_argument("--mode-after-disarm", choices=["px4", "stay"], default="stay",
+    p.add_argument("--mode-after-disarm", choices=["px4", "stay"], default="px4",
                    help="px4: after disarming, back to the last user-chosen mode that allows arming "
                         "(UserModeIntention); stay: keep LAND/RTL")
     p.add_argument("--rc", choices=["present", "absent"], default="present",

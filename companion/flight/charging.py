@@ -35,8 +35,10 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
     """Fly the charge from the depleted slot k; returns the slot at which the route resumes."""
     s, steering, clock = manoeuvres.scenario, manoeuvres.steering, manoeuvres.clock
     slot_s = s.uav.slot_s
-    flight_log.record(SlotRecord(k, k * slot_s, "depleted", state.global_location, state.cell, state.location,
-                                 0, None, round(state.along_m, 3), round(state.cross_m, 3), faults))
+    # Depleted: the model's energy 0, or earlier, when the charge left only just gets home (home_reserve).
+    flight_log.record(SlotRecord(k, k * slot_s, "depleted", state.global_location, state.cell,
+                                 state.location, state.energy, None, round(state.along_m, 3),
+                                 round(state.cross_m, 3), faults))
     centre = steering.to_location_centre(state.global_location)
     left_at = RoutePoint(state.global_location, steering.route.location_centre_along_m(state.global_location),
                          centre.north_m, centre.east_m)

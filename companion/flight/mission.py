@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 from companion.flight.charging import fly_charge
 from companion.flight.guidance import SlotPlan
+from companion.flight.home_reserve import LANDING_RESERVE, feasible, must_go_home
 from companion.flight.manoeuvres import Manoeuvres
 from companion.flight.record import (
     FlightLog,
@@ -33,11 +34,12 @@ from companion.flight.record import (
 from companion.flight.safety import Authority
 from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.speed_policy import SpeedPolicy
-from companion.flight.state_mapping import FlightState, StateMapper, TelemetryFault, carried_to
+from companion.flight.state_mapping import FlightState, StateMapper, TelemetryFault, battery_at, carried_to
 from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
 from companion.vehicle.anchor import PX4_SITL_HOME
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import Vehicle, VehicleError
+from companion.vehicle.interface import Telemetry, Vehicle, VehicleError
+from policies.world.route import battery_fraction_per_unit
 from policies.world.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -61,6 +63,8 @@ class FlightConfig:
     """Where the scenario's station is on earth: the autopilot's home must be there."""
     system_id: int = 1
     """The autopilot's MAVLink system id (PX4's MAV_SYS_ID default 1): no other system is flown."""
+    landing_reserve: float = LANDING_RESERVE
+    """Charge every landing at the station must keep (PX4's BAT_LOW_THR)."""
 
 
 class Replanning(Protocol):
@@ -96,6 +100,11 @@ class Mission:
                                      self.reporting, config.station_lat_lon)
         self.result = FlightResult(outcome="running")
         self.flight_log = FlightLog(self.result, self.reporting, packets, config.slot_log)
+        self._home_reserve = feasible(s, config.landing_reserve)
+        if not self._home_reserve:
+            log.warning("scenario %s: its battery cannot get home with %.0f %% left and still fly the route; "
+                        "leaving the route at the model's energy 0 only", s.name,
+                        100 * config.landing_reserve)
         if learning is not None:
             self.flight_log.observers.append(learning.observe)
             learning.attach(self.flight_log.note)
@@ -162,7 +171,8 @@ class Mission:
             self._slot_boundary(k)
             # Stale: no telemetry for a second of the autopilot's time (a quarter second at least).
             stale = max(self.clock.wall_seconds(1.0), 0.25)
-            reading = self.mapper.read(carried_to(self.vehicle.latest(), k * slot_s), time.monotonic(), stale)
+            at_start = carried_to(self.vehicle.latest(), k * slot_s)
+            reading = self.mapper.read(at_start, time.monotonic(), stale)
             faults = tuple(sorted(f.name.lower() for f in reading.faults))
             state = reading.state
             if state is None:
@@ -183,7 +193,7 @@ class Mission:
                 return "position_jump"
             if faults:
                 self.reporting.event("telemetry_fault", {"slot": k, "faults": list(faults)})
-            if state.energy == 0:
+            if state.energy == 0 or self._must_go_home(at_start, state, reading.faults):
                 if self.learning is not None:
                     self.learning.charge_began(k)
                 k = await fly_charge(k, state, faults, self.manoeuvres, self.flight_log, self.mapper)
@@ -204,6 +214,21 @@ class Mission:
         """Between slots: the only moment the table may change."""
         if self.learning is not None:
             self.policy = self.learning.at_slot(k)
+
+    def _must_go_home(self, t: Telemetry | None, state: FlightState,
+                      faults: frozenset[TelemetryFault]) -> bool:
+        """Leave now, before the model's energy 0, if the charge left would not get the vehicle home with
+        the landing reserve (`companion.flight.home_reserve`); the battery when it is believed, else
+        the model's energy."""
+        if t is None or not self._home_reserve:
+            return False
+        fraction = battery_at(t, t.autopilot_time_s)
+        distrusted = {TelemetryFault.BATTERY_UNKNOWN, TelemetryFault.BATTERY_IMPLAUSIBLE} & faults
+        if fraction is None or not math.isfinite(fraction) or distrusted:
+            s = self.scenario
+            fraction = s.flight.battery_reserve + state.energy * battery_fraction_per_unit(s)
+        return must_go_home(self.scenario, fraction, t.north_m, t.east_m, -t.down_m,
+                            self.config.landing_reserve)
 
     def _pre_roll(self, k: int) -> None:
         """Waiting on the route for slot k: hold the location's centre, but take the first slot's speed

@@ -22,9 +22,17 @@ AUTO, POSCTL, OFFBOARD = 4, 3, 6
 HOLD, RTL, LAND, TAKEOFF = 3, 5, 6, 2
 
 
+SCENARIO_FRAME = ["--local-origin", "scenario"]
+"""These tests place setpoints and checks in the scenario's metres; PX4's own frame (the default) is
+tested in test_px4_behaviour.py."""
+
+
 def start_mock(factory: Callable[..., MockAutopilot], gcs: GroundStation, **kwargs: object) -> MockAutopilot:
     port = gcs.conn.port.getsockname()[1]
-    options: dict[str, object] = {"speedup": SPEEDUP, **kwargs}
+    extra = list(kwargs.pop("extra", []))  # type: ignore[call-overload]
+    if "--local-origin" not in extra:
+        extra += SCENARIO_FRAME
+    options: dict[str, object] = {"speedup": SPEEDUP, **kwargs, "extra": extra}
     mock = factory(connect=f"udpout://127.0.0.1:{port}", **options)
     gcs.wait("HEARTBEAT")  # pymavlink's udpin learns where to answer from the first datagram
     return mock
@@ -39,7 +47,7 @@ def take_off(gcs: GroundStation) -> None:
 def test_telemetry_looks_like_px4(mock_autopilot_factory: Callable[..., MockAutopilot],
                                   ground_station: GroundStation) -> None:
     gcs = ground_station
-    start_mock(mock_autopilot_factory, gcs)
+    start_mock(mock_autopilot_factory, gcs, extra=["--local-origin", "boot"])  # PX4's frame
     hb = gcs.wait("HEARTBEAT")
     assert (hb.autopilot, hb.type) == (M.MAV_AUTOPILOT_PX4, M.MAV_TYPE_QUADROTOR)
     assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not hb.base_mode & 128
@@ -47,11 +55,11 @@ def test_telemetry_looks_like_px4(mock_autopilot_factory: Callable[..., MockAuto
     status = gcs.wait("SYS_STATUS")
     assert status.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
     assert status.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
-    # Boots on the ground at the station, which is home.
+    # Boots on the ground at the station, which is home and, as EKF2 sets it, the local origin.
     a = gcs.wait("LOCAL_POSITION_NED")
-    assert (a.x, a.y, a.z) == pytest.approx((*TINY.flight.station_ned, 0.0), abs=1e-6)
+    assert (a.x, a.y, a.z) == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
     home = gcs.wait("HOME_POSITION", timeout=10)
-    assert (home.x, home.y) == pytest.approx(TINY.flight.station_ned)
+    assert (home.x, home.y) == pytest.approx((0.0, 0.0))
     glob = gcs.wait("GLOBAL_POSITION_INT")
     assert (glob.lat, glob.lon) == (home.latitude, home.longitude)
     # World time runs SPEEDUP times the wall clock in time_boot_ms.

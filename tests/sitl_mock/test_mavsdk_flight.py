@@ -102,7 +102,8 @@ async def test_connect_arm_takeoff_offboard_battery_rtl(mavsdk_mock: MavsdkSide)
     await wait_for(tel.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 120 / SPEEDUP + 15)
     await wait_for(tel.subscribe_armed(), lambda armed: not armed, 30 / SPEEDUP + 5)
     pv = await tel.position_velocity_ned()
-    assert math.hypot(pv.position.north_m - station_n, pv.position.east_m - station_e) < 1.0
+    assert math.hypot(pv.position.north_m, pv.position.east_m) < 1.0  # home, PX4's local origin
+    assert math.hypot(mock.status()["north"] - station_n, mock.status()["east"] - station_e) < 1.0
     position = await tel.position()
     assert position.latitude_deg == pytest.approx(home.latitude_deg, abs=1e-5)
     assert position.longitude_deg == pytest.approx(home.longitude_deg, abs=1e-5)

@@ -35,7 +35,7 @@ async def test_ground_station_takes_over_from_the_companion(
         await mavsdk.add_any_connection(f"udpin://0.0.0.0:{companion_port}")
         mock: MockAutopilot = mock_autopilot_factory(
             connect=[f"udpout://127.0.0.1:{companion_port}", f"udpout://127.0.0.1:{gcs_port}"],
-            scenario="tiny", speedup=SPEEDUP, extra=["--start", "route"])
+            scenario="tiny", speedup=SPEEDUP, extra=["--start", "route", "--local-origin", "scenario"])
         system = await mavsdk.first_autopilot(15.0)
         assert system is not None
         tel, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
