@@ -120,8 +120,11 @@ def test_a_force_disarm_from_another_ground_station_stops_the_companion(
     assert companion.summary()["outcome"] == "disarmed"
     assert "vehicle disarmed while the companion flew it" in companion.stderr()
     # It stopped streaming and deciding slots, and commanded nothing after.
-    counts = [r["setpoints_received"] for r in mock.truth("slot") if r["t"] > disarmed_t + 1.0]
-    assert counts and len(set(counts)) == 1
+    def after() -> list[int]:
+        return [r["setpoints_received"] for r in mock.truth("slot") if r["t"] > disarmed_t + 1.0]
+
+    wait_until(lambda: len(after()) >= 2, timeout=10, what="two of the mock's slots after the disarm")
+    assert len(set(after())) == 1
     assert [r for r in companion.route_slots() if r["autopilot_time_s"] > disarmed_t + 1.0] == []
     assert command_modes(mock, disarmed_t) == []
 
