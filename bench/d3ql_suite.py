@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/d3ql_suite.py [--scenarios 6] [--suite-seed 0] [--seeds 3] [--steps 50000]
                                          [--objectives discounted average] [--six-cell] [--only NAME ...]
-                                         [--set KEY=VALUE ...] [--json FILE]
+                                         [--extra SCENARIO[:Z] ...] [--set KEY=VALUE ...] [--json FILE]
 
 The worlds are `policies.study.generated.suite(N, suite_seed)` (random cell counts, locations per
 cell, p, nodes, speed levels, costs, battery, z, γ, Ω), plus `six_cell(0)` with `--six-cell`. For
@@ -11,7 +11,10 @@ policy is judged exactly: discounted mode by its start value ÷ the optimal one 
 average mode by its gain ÷ the optimal gain. Printed per world: the worst seed and the IQM of each
 mode, and the training speed; then the distribution of all fractions (min, quartiles, max) and the
 goal figure, **the worst seed of the worst world** (goal ≥ 0.995), with the median env steps/s.
-`--set KEY=VALUE` overrides a `D3QLConfig` field (a screening run); `--only` keeps the named worlds.
+`--set KEY=VALUE` overrides a `D3QLConfig` field (a screening run); `--only` keeps the named worlds;
+`--extra paper:20` adds a scenario file or shipped scenario (with its mean charging time set to 20).
+`--ceilings` prints, without training, each world's ceiling for the average mode: the gain of the
+exact optimum at the mode's discount (`average_gamma`) ÷ the optimal gain.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ from policies.learn import d3ql
 from policies.study.generated import six_cell, suite
 from policies.study.seed_statistics import iqm
 from policies.world.model import Model
-from policies.world.scenario import Scenario
+from policies.world.scenario import Scenario, load
 
 GOAL = 0.995
 
@@ -72,15 +75,30 @@ def main() -> None:
                         default=["discounted", "average"])
     parser.add_argument("--six-cell", action="store_true", help="add six_cell(0) to the suite")
     parser.add_argument("--only", nargs="+", metavar="NAME")
+    parser.add_argument("--extra", nargs="+", default=[], metavar="SCENARIO[:Z]")
     parser.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--ceilings", action="store_true",
+                        help="only print each world's ceiling for the average mode (no training)")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     worlds = suite(args.scenarios, args.suite_seed) + ([six_cell(0)] if args.six_cell else [])
+    for item in args.extra:
+        name, _, z = item.partition(":")
+        world = load(name)
+        worlds.append(world.with_charging_time(float(z)) if z else world)
     if args.only:
         worlds = [w for w in worlds if w.name in args.only]
     overrides = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
     if overrides:
         print(f"D3QLConfig overrides: {overrides}")
+    if args.ceilings:
+        gamma = d3ql.D3QLConfig().average_gamma
+        for sc in worlds:
+            model = Model(sc)
+            ceiling = exact_figures(sc, solve_discounted(model, gamma=gamma).policy).gain
+            print(f"{sc.name}: the γ = {gamma:g} optimum's gain is {ceiling / solve_average(model).gain:.4f} "
+                  f"of the optimal gain (the average mode's ceiling); {describe(sc)}")
+        return
     rows = []
     print(f"{len(worlds)} worlds x {args.seeds} seeds x {args.steps:,} steps; goal: worst seed of the worst "
           f"world >= {GOAL}")
