@@ -90,6 +90,7 @@ D3QL_RANGES = {
     "updates_per_iteration": Range(1, 1000),
     "average_gamma": Range(0.0, 1.0, high_open=True),
     "average_updates_per_iteration": Range(1, 1000),
+    "restart_every": Range(0, 10**9),
     "grad_clip": Range(0.0, 1e9),
     "torch_threads": Range(1, 256),
 }

@@ -91,6 +91,7 @@ QLEARNING_RANGES = {
     "epsilon_decay": Range(0.0, 1.0, low_open=True),
     "envs": Range(1, 65_536),
     "q_init": Range(-1e12, 1e12),
+    "restart_every": Range(0, 10**9),
     "eval_every": Range(0, 10**10),
 }
 """Every numeric field's admissible values (`check_ranges`); lr_power as the paper's conditions ask."""
@@ -167,8 +168,6 @@ def train(
     v_rest = np.full(n_flying + G, q_init)
     v_visits = np.zeros(n_flying + G, dtype=np.int64)
 
-    if config.restart_every < 0:
-        raise ValueError(f"restart_every must be >= 0, got {config.restart_every}")
     # Environment i restarts at the slots t with (t + phase_i) % restart_every == 0, t > 0.
     phase = restart_phases(n, config.restart_every) if config.restart_stagger else np.zeros(n, dtype=np.int64)
     iterations = -(-steps // n)
