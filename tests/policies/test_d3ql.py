@@ -110,6 +110,7 @@ def test_short_run_on_tiny_reaches_the_discounted_optimum(tiny, seed):
     assert ratio > 0.999
 
 
+@pytest.mark.timeout(1200)  # 20,000 gradient steps: over 300 s with the 2 cores shared 8 ways
 def test_short_average_run_beats_the_discounted_optimum(tiny):
     # With z = 10 on tiny, the γ = 0.9 optimum leaves 0.6% of the gain on the table.
     world = tiny.with_charging_time(10.0)
