@@ -27,8 +27,9 @@ LAND_SPEED_MPS = 0.7
 """PX4's MPC_LAND_SPEED default (LAND below 5 m)."""
 SETTLE_S = 2.0
 """Braking onto the station and PX4's switch to LAND, at hover cost."""
-MARGIN = 1.15
-"""On the estimate: accelerations and a vehicle that lags its setpoint cost more than steady flight."""
+MARGIN = 1.0
+"""On the estimate, which is already an upper bound (the whole transit priced at the top speed, 2 s
+to settle): against the mock it touches down 5 points above the reserve (bench/touchdown_charge.py)."""
 
 
 def units_per_second(scenario: Scenario, speed_mps: float) -> float:
