@@ -12,6 +12,7 @@ import json
 import logging
 from typing import Any, Protocol, cast
 
+from policies.io.finite_json import dumps_finite
 from sitl_mock.faults import Fault, FaultError, parse_request
 
 log = logging.getLogger(__name__)
@@ -46,7 +47,7 @@ class _ControlProtocol(asyncio.DatagramProtocol):
             log.exception("control request failed")
             reply = {"ok": False, "error": f"control: {exc}"}
         if self.transport is not None:
-            self.transport.sendto(json.dumps(reply).encode(), addr)
+            self.transport.sendto(dumps_finite(reply).encode(), addr)
 
 
 def answer(autopilot: Controllable, data: bytes) -> dict[str, Any]:

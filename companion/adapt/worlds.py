@@ -7,12 +7,12 @@ the rates p, the charging time and the energy per level (and their names and lea
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from policies.io.finite_json import dumps_finite
 from policies.world.scenario import Scenario, ScenarioError
 
 MAY_DIFFER = {("iot", "p"), ("charging", "mean_slots"), ("uav", "energy_cost"), ("learning", "gamma")}
@@ -55,7 +55,7 @@ def write_updates(learning: Any, out: Path) -> Path:
     """Each policy change (the `policy_update` events, one JSON line each) and its table (`tables.npz`,
     key `update_N`), for benches that judge every table flown."""
     path = out / "policy_updates.jsonl"
-    path.write_text("".join(json.dumps(u) + "\n" for u in learning.updates), encoding="utf-8")
+    path.write_text("".join(dumps_finite(u) + "\n" for u in learning.updates), encoding="utf-8")
     tables = {f"update_{i + 1}": plan.actions for i, plan in enumerate(learning.plans)}
     np.savez_compressed(out / "tables.npz", **tables)
     return path

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -10,6 +9,7 @@ from pathlib import Path
 from typing import IO, Any, Protocol
 
 from companion.flight.setpoint_stream import StreamFigures
+from policies.io.finite_json import dumps_finite
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +108,7 @@ class FlightLog:
     def note(self, line: dict[str, Any]) -> None:
         """One line of the slot log (a slot's record, or a later fact about one, e.g. its packets)."""
         if self._file is not None:
-            self._file.write(json.dumps(line) + "\n")
+            self._file.write(dumps_finite(line) + "\n")  # a NaN reading is written as null
             self._file.flush()
         for observer in self.observers:
             observer(line)

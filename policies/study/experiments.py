@@ -29,6 +29,7 @@ import numpy as np
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import Figures, exact_figures
 from policies.exact.solver import solve_average, solve_discounted
+from policies.io.finite_json import dumps_finite
 from policies.learn import d3ql, qlearning
 from policies.study.claims import claims, gain_at
 from policies.study.compare import AVERAGE_GAMMA
@@ -122,7 +123,7 @@ def run(out_dir: Path, scenario: Scenario, *, seeds: Sequence[int] = (0, 1, 2), 
         results["flight"] = battery_flight(scenario.with_charging_time(curve_z), flight_policy)
     results["claims"] = claims(results, scenario)
     plot_all(out_dir, results, scenario)
-    (out_dir / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out_dir / "results.json").write_text(dumps_finite(results, indent=1) + "\n")
     (out_dir / "report.md").write_text(report(results, scenario))
     return results
 
@@ -135,7 +136,7 @@ def rejudge(out_dir: Path, scenario: Scenario) -> dict[str, Any]:
     results.setdefault("curve_z", f"{CURVE_Z:g}")
     results.setdefault("curve_every", 1_000)  # run()'s default
     results["claims"] = claims(results, scenario)
-    path.write_text(json.dumps(results, indent=1) + "\n")
+    path.write_text(dumps_finite(results, indent=1) + "\n")
     (out_dir / "report.md").write_text(report(results, scenario))
     return results
 
