@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import socket
+import struct
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -231,3 +232,26 @@ def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_let
     assert lost and lost[0]["action"] == "return"  # COM_OBL_RC_ACT 0 without RC: NAV_RCL_ACT Return
     wait_until(lambda: not mock.status()["armed"], timeout=60, what="the autopilot's return and landing")
     assert command_modes(mock, lost[0]["t"]) == []
+
+
+def test_px4s_battery_failsafe_is_let_be(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path, ground_station: tuple[int, GroundStation],
+) -> None:
+    """COM_LOW_BAT_ACT 3: at BAT_CRIT_THR PX4 returns, at BAT_EMERGEN_THR it lands; the companion lets go."""
+    gcs_port, gcs = ground_station
+    port = free_port()
+    companion = companion_factory(port, tiny_policy)
+    mock = start_mock(mock_autopilot_factory, [port, gcs_port], seed=12)
+    wait_until(gcs.heard, timeout=10, what="the mock's heartbeat at the ground station")
+    gcs.conn.mav.param_set_send(1, 1, b"COM_LOW_BAT_ACT", struct.unpack("<f", struct.pack("<i", 3))[0],
+                                M.MAV_PARAM_TYPE_INT32)
+    wait_until(lambda: bool(mock.events("param_set")), timeout=10, what="COM_LOW_BAT_ACT set")
+    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
+    assert mock.control({"fault": "battery_jump", "to": 0.065})["ok"]  # below BAT_CRIT_THR 7 %
+    assert companion.wait(timeout=15) == 4
+    jump_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "battery_jump")
+    failsafes = [e["to"] for e in mock.events("mode") if e["t"] >= jump_t and e["source"] == "failsafe"]
+    assert failsafes and failsafes[0] in ("RTL", "LAND")
+    wait_until(lambda: not mock.status()["armed"], timeout=60, what="the autopilot's landing")
+    assert command_modes(mock, jump_t) == []
