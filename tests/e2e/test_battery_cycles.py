@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from companion_process import CompanionProcess
+from companion_process import CompanionProcess, wait_until
 from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
 from mqtt_listener import MqttListener
@@ -116,11 +116,18 @@ def test_taking_over_a_vehicle_already_flying(
     assert refused.wait(timeout=30) == 3
     assert "already flying; pass --take-over" in refused.summary()["outcome"]
     assert "already flying; pass --take-over" in refused.stderr()
-    # ... with it, it flies on from where the vehicle is, without taking off. (Hovering meanwhile
-    # has nearly emptied tiny's small battery: give it a full one, so that it flies the route.)
-    assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
+    # ... with it, it flies on from where the vehicle is, without taking off. Hovering drains tiny's
+    # small battery by a unit a slot, and a loaded machine may take seconds to start a companion: keep
+    # the battery full until the companion hears the autopilot (it reads the battery only after the
+    # autopilot reports healthy, so it never sees a jump), so that it flies the route.
     here = mock.status()
     second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "3"])
+
+    def refilled_until_heard() -> bool:
+        assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
+        return "New system on" in second.stderr()
+
+    wait_until(refilled_until_heard, timeout=30, what="the companion hearing the mock")
     assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
     assert len(second.route_slots()) == 3, [(r["slot"], r["kind"], r["energy"]) for r in second.slots()]
     tiny = load("tiny")
