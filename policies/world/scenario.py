@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import policies.world.limits as limits
 from policies.io.bounded_read import InputFileError, read_bounded
-from policies.world import limits
 
 # How far the closed length of `[flight].route_ned` may stray from `cells · cell_length_m`.
 ROUTE_LENGTH_TOLERANCE_M = 0.5
