@@ -198,9 +198,14 @@ def test_rtl_climbs_to_rtl_return_alt(mock_autopilot_factory: Callable[..., Mock
     assert set_float(gcs, "RTL_RETURN_ALT", 30.0) == 30.0
     take_off(gcs)
     assert gcs.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
-    gcs.wait("LOCAL_POSITION_NED", 60, lambda m: m.z < -29.5)
-    disarmed(gcs, timeout=120)
-    assert min(r["down"] for r in mock.truth("slot")) == pytest.approx(-30.0, abs=0.5)
+    # Every LOCAL_POSITION_NED (20 Hz) until disarmed, not the slot records: the climb's top may
+    # fall between two slots.
+    downs: list[float] = []
+    gcs.wait(["LOCAL_POSITION_NED", "HEARTBEAT"], 120, lambda m: (
+        downs.append(m.z) if m.get_type() == "LOCAL_POSITION_NED"
+        else not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED))
+    assert min(downs) == pytest.approx(-30.0, abs=0.5)
+    assert min(r["down"] for r in mock.truth("slot")) >= -30.5  # the truth never went above it either
 
 
 # --------------------------------------------------------------------------- battery
