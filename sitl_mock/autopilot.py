@@ -41,7 +41,9 @@ log = logging.getLogger("sitl_mock")
 # The world advances in ticks of about TICK_WORLD_S, never faster than MAX_TICK_HZ on the wall.
 TICK_WORLD_S = 0.05
 MAX_TICK_HZ = 100.0
-# Longest world step taken at once, in ticks (a stalled process must not teleport the vehicle).
+# Longest world step taken at once, in ticks: a tick that comes late (the process was starved of
+# the CPU) steps through the gap in pieces of at most this, so that the vehicle does not teleport
+# and the world loses no time (the battery drains for every world second that the clock shows).
 MAX_STEP_TICKS = 10
 REJECT_REPORT_EVERY_S = 2.0  # wall seconds between reports of rejected setpoints
 # PX4's mavlink_log text holds 127 characters; the STATUSTEXT stream sends it in chunks of 50
@@ -214,7 +216,7 @@ class Autopilot:
         self.controller.battery_known = self.vehicle.battery_known()
         # Step the world up to each slot boundary in turn, so that every slot opens with the state
         # at its exact start, however many slots one tick spans at a high speedup.
-        t = max(self.last_step, now - self.max_step)
+        t = self.last_step
         slot_s = self.scenario.uav.slot_s
         while True:
             boundary = (self.slot + 1) * slot_s
@@ -232,8 +234,10 @@ class Autopilot:
 
     def advance(self, start: float, end: float) -> None:
         """The world from `start` to `end` (world s): flight, battery, station."""
-        if end > start:
-            self.controller.step(end, end - start)
+        while end > start:
+            piece = min(end, start + self.max_step)
+            self.controller.step(piece, piece - start)
+            start = piece
         m = self.controller.motion
         swapped = self.station.step(end, m.north, m.east, m.on_ground, self.controller.armed,
                                     self.battery.fraction >= 1.0)
