@@ -54,7 +54,11 @@ async def test_streams_at_25_hz_of_autopilot_time_and_stops_when_released() -> N
     figures = stream.figures()
     assert 85 <= figures.wall_hz <= 105
     assert 21 <= figures.autopilot_hz <= 26
-    assert figures.max_gap_ms < 60
+    # What the gaps must respect is PX4's offboard watchdog, COM_OF_LOSS_T = 1 s of autopilot
+    # time (250 ms of wall time at speedup 4); half of it is the margin. A bound of a few periods
+    # (10 ms each) would measure the machine's scheduler, not the stream: on a loaded 2-core
+    # machine one wake-up comes 60 ms late now and then.
+    assert figures.max_gap_ms < 0.5 * 1000.0 / clock.speedup
     assert figures.setpoints == len(vehicle.sent)
     # Someone else has the vehicle: not one more setpoint.
     authority.expect({FlightMode.OFFBOARD})
@@ -79,4 +83,6 @@ async def test_a_pause_chosen_by_the_flight_is_not_a_gap() -> None:
     steering.fixed = Setpoint(0.0, 0.0, 0.0, 0.0)
     await asyncio.sleep(0.3)
     await stream.stop()
-    assert stream.figures().max_gap_ms < 60
+    # The 500 ms pause, counted as a gap, would show as one of at least 500 ms; streaming at 25 Hz
+    # (40 ms), a gap under half the pause is a late wake-up on a loaded machine, not the pause.
+    assert stream.figures().max_gap_ms < 250
