@@ -53,7 +53,6 @@ STATUSTEXT_CHUNK = 50
 FTP_NAK = 129  # MAVLink FTP opcode
 FTP_ERR_UNKNOWN_COMMAND = 7
 SETTLE_S = 2.0  # wall seconds, at exit, for the broker to acknowledge what is in flight
-DEFAULT_OVER_ROUTE_M = 3.0
 
 SEVERITY = {"offboard_lost": mavlink.MAV_SEVERITY_CRITICAL, "fault": mavlink.MAV_SEVERITY_WARNING,
             "command_refused": mavlink.MAV_SEVERITY_WARNING,
@@ -74,7 +73,8 @@ class MockConfig:
     log_path: Path | None = None
     faults: tuple[Fault, ...] = ()
     control_port: int | None = None
-    over_route_m: float = DEFAULT_OVER_ROUTE_M
+    over_route_m: float | None = None
+    """Cross-track distance within which packets are heard; None: the scenario's `iot.radio_range_m`."""
     duration_s: float | None = None
     """World seconds to run; None: until stopped."""
     start: str = "station"
@@ -113,6 +113,14 @@ class Autopilot:
         bat1 = config.bat1_capacity_mah
         self.params: Parameters = px4_parameters(config.battery_capacity_mah if bat1 is None else bat1,
                                                  max_speed)
+        # The vehicle the scenario states (docs/flight-world.md): the flight world plans with these.
+        vehicle = sc.vehicle
+        stated = {"MPC_ACC_HOR": vehicle.acceleration_mps2, "MPC_Z_VEL_MAX_UP": vehicle.climb_mps,
+                  "MPC_Z_VEL_MAX_DN": vehicle.descent_mps, "MPC_LAND_SPEED": vehicle.land_speed_mps,
+                  "MPC_TKO_SPEED": vehicle.takeoff_speed_mps, "COM_DISARM_LAND": vehicle.disarm_s}
+        for name, value in stated.items():
+            self.params.set(name, value)
+        self.over_route_m = sc.iot.radio_range_m if config.over_route_m is None else config.over_route_m
         self.battery = Battery(sc, config.battery_capacity_mah)
         motion = Motion(start_n, start_e, 0.0)
         self.faults = FaultEffects()
@@ -173,7 +181,7 @@ class Autopilot:
                           "seed": self.config.seed, "home_ned": list(self.controller.home),
                           "local_origin_ned": list(self.vehicle.local_origin),
                           "station_ned": list(self.scenario.flight.station_ned),
-                          "over_route_m": self.config.over_route_m, "connect": list(self.config.connect),
+                          "over_route_m": self.over_route_m, "connect": list(self.config.connect),
                           "mqtt": self.mqtt_shown, "iot_signed": self.config.iot_key is not None,
                           "control_port": self.control_port})
         log.info("ready: scenario %s, speedup %g, links %s, mqtt %s, control port %s",
@@ -253,7 +261,7 @@ class Autopilot:
         g = global_location(self.scenario, proj.along_m)
         cell, location = g // self.scenario.L, g % self.scenario.L
         airborne = not m.on_ground
-        over_route = airborne and proj.cross_m <= self.config.over_route_m
+        over_route = airborne and proj.cross_m <= self.over_route_m
         packets = []
         if over_route:
             self.slots_over_route += 1

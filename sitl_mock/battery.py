@@ -10,8 +10,7 @@ not) the battery does not drain.
 
 from __future__ import annotations
 
-from itertools import pairwise
-
+from policies.world.flight import units_per_slot
 from policies.world.route import battery_fraction_per_unit
 from policies.world.scenario import Scenario
 
@@ -20,20 +19,6 @@ CELL_FULL_V = 4.15
 # Sag under load, volts per cell at the drain rate of the slowest level.
 CELL_SAG_V = 0.05
 DEFAULT_CAPACITY_MAH = 5000.0
-
-
-def units_per_slot(scenario: Scenario, speed_mps: float) -> float:
-    """Energy units one slot costs at a steady `speed_mps`."""
-    speeds, costs = scenario.uav.speeds_mps, scenario.uav.energy_cost
-    if speed_mps <= speeds[0]:
-        return float(costs[0])
-    for (v0, m0), (v1, m1) in pairwise(zip(speeds, costs, strict=True)):
-        if speed_mps <= v1:
-            return m0 + (m1 - m0) * (speed_mps - v0) / (v1 - v0)
-    if len(speeds) == 1:
-        return costs[0] * speed_mps / speeds[0]
-    slope = (costs[-1] - costs[-2]) / (speeds[-1] - speeds[-2])
-    return costs[-1] + slope * (speed_mps - speeds[-1])
 
 
 class Battery:

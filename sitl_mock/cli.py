@@ -16,7 +16,7 @@ from typing import Any
 from mqtt_link import BrokerAddress, BrokerUrlError, FleetKey, FleetKeyError
 from policies.io import OutputPathError, check_writable_file, dumps_finite
 from policies.world.scenario import ScenarioError, load
-from sitl_mock.autopilot import DEFAULT_OVER_ROUTE_M, Autopilot, MockConfig, StartupError
+from sitl_mock.autopilot import Autopilot, MockConfig, StartupError
 from sitl_mock.faults import FaultError, parse_schedule_entry
 from sitl_mock.flight import Px4Behaviour
 from sitl_mock.link import LinkAddress, load_signing_key
@@ -82,8 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="schedule a fault at world time AT s, e.g. 30:link_drop:duration_s=5; repeatable")
     p.add_argument("--control-port", type=_integer(0, 65535), metavar="PORT",
                    help="UDP JSON control channel on 127.0.0.1:PORT (0: any free port, printed)")
-    p.add_argument("--over-route-m", type=_number(0.0, 10_000.0), default=DEFAULT_OVER_ROUTE_M,
-                   help="cross-track distance within which the UAV counts as over the route (m)")
+    p.add_argument("--over-route-m", type=_number(0.0, 10_000.0), default=None,
+                   help="cross-track distance within which the UAV hears the nodes (m; default: the "
+                        "scenario's iot.radio_range_m)")
     p.add_argument("--start", choices=["station", "route"], default="station",
                    help="where the vehicle boots on the ground (home): the station or the first route corner")
     p.add_argument("--duration", type=_number(0.0, 1e9, low_open=True), metavar="S",

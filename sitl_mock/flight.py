@@ -21,7 +21,6 @@ from sitl_mock.px4_modes import FlightMode
 from sitl_mock.setpoints import Setpoint
 
 ARRIVED_M = 0.3
-TAKEOFF_SPEED_MPS = 1.5
 # Below this height LAND and RTL descend at MPC_LAND_SPEED (PX4's MPC_LAND_ALT2).
 SLOW_DESCENT_HEIGHT_M = 5.0
 POSITION_GAIN = 1.0  # 1/s: speed asked per metre of position error
@@ -280,7 +279,8 @@ class FlightController:
         self._battery_failsafe(now)
         self.target = self._mode_target() if self.armed else Target((0.0, 0.0, 0.0), None)
         limits = Limits(self.params["MPC_XY_VEL_MAX"], self.params["MPC_Z_VEL_MAX_UP"],
-                        self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_ACC_HOR"])
+                        self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_ACC_HOR"],
+                        self.battery.scenario.vehicle.vertical_acceleration_mps2)
         motors_on = self.armed
         # An armed vehicle on the ground that is not asked to climb stays put with idling motors.
         step(self.motion, dt, self.target.velocity, limits, self.target.yaw, motors_on)
@@ -325,7 +325,8 @@ class FlightController:
             return self._towards(self.hold_point, self.params["MPC_XY_CRUISE"])
         if self.mode is FlightMode.TAKEOFF:
             n, e, d = self.hold_point
-            vd = max(min((d - m.down) * POSITION_GAIN, TAKEOFF_SPEED_MPS), -TAKEOFF_SPEED_MPS)
+            climb = self.params["MPC_TKO_SPEED"]
+            vd = max(min((d - m.down) * POSITION_GAIN, climb), -climb)
             return Target((POSITION_GAIN * (n - m.north), POSITION_GAIN * (e - m.east), vd), None)
         if self.mode is FlightMode.OFFBOARD:
             return self._offboard_target()

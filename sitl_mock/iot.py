@@ -1,8 +1,9 @@
 """The IoT nodes: K_c nodes in cell c, each sending a packet with probability p_c per slot flown there.
 
 A slot counts as flown over cell c when, at the slot's start, the UAV is in the air within
-`over_route_m` of the route and the along-track position lies in cell c (SPEC: the cell at the
-start of the slot). Each node numbers its packets from 0.
+`over_route_m` of the route (the scenario's `iot.radio_range_m` unless the mock is told another) and
+the along-track position lies in cell c (SPEC: the cell at the start of the slot). Each node
+numbers its packets from 0.
 
 The draws are common random numbers (`sitl_mock.draws`): node j's uniform in the k-th slot over
 the route on battery n (n = swaps done; k from 0 on each battery) is keyed by (seed, n, k, j), and

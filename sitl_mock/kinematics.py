@@ -25,6 +25,7 @@ class Limits:
     up_mps: float
     down_mps: float
     accel_horizontal_mps2: float
+    accel_vertical_mps2: float = VERTICAL_ACCEL_MPS2
 
 
 @dataclass
@@ -103,7 +104,7 @@ def step(motion: Motion, dt: float, target: tuple[float, float, float], limits: 
         if abs(ae * h) > abs(te - motion.ve):
             ae = (te - motion.ve) / h
         ad = (td - motion.vd) / VELOCITY_TIME_CONSTANT_S
-        ad = min(max(ad, -VERTICAL_ACCEL_MPS2), VERTICAL_ACCEL_MPS2)
+        ad = min(max(ad, -limits.accel_vertical_mps2), limits.accel_vertical_mps2)
         if abs(ad * h) > abs(td - motion.vd):
             ad = (td - motion.vd) / h
         motion.vn += an * h

@@ -112,6 +112,7 @@ def px4_parameters(battery_capacity_mah: float, max_speed_mps: float) -> Paramet
             ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, False, 0.5, 8.0, "climb speed limit (m/s)"),
             ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, False, 0.5, 4.0, "descent speed limit (m/s)"),
             ParamSpec("MPC_LAND_SPEED", 0.7, False, 0.2, 3.0, "descent speed near the ground (m/s)"),
+            ParamSpec("MPC_TKO_SPEED", 1.5, False, 1.0, 5.0, "climb speed of TAKEOFF (m/s)"),
             ParamSpec("MPC_ACC_HOR", 5.0, False, 1.0, 15.0, "horizontal acceleration limit (m/s²)"),
             ParamSpec("BAT1_CAPACITY", battery_capacity_mah, False, -1.0, 100000.0,
                       "battery capacity (mAh), -1 unknown (PX4's default); when known, "

@@ -1,7 +1,9 @@
 """The charging station: landed and disarmed on it, the battery is swapped after a random time.
 
-The time from docking (landed, disarmed, within `DOCK_RADIUS_M` of the station) to the swap is
-N slots, N geometric on {1, 2, …} with mean z = charging.mean_slots, as in the model's CH(g).
+Docked (landed, disarmed, within `DOCK_RADIUS_M` of the station) during slot j, the battery is
+swapped at the end of slot j + N, N geometric on {1, 2, …} with mean z = charging.mean_slots: the
+N slots after the docking slot are the model's CH(g) (docs/flight-world.md), so the swap lands on
+a slot boundary.
 Arming or leaving before the swap cancels it; the next docking draws a fresh time.
 N is a common random number (`sitl_mock.draws`): the draw of the n-th swap (n = swaps done
 before it) at the a-th docking for it, the same for every policy flown with the seed.
@@ -54,11 +56,12 @@ class ChargingStation:
             return None  # one swap per visit
         if self.swap_at is None:
             self.docked_at = now
-            self.swap_at = now + self.draw_slots(self.swaps, self._dockings) * self.slot_s
+            slots = self.draw_slots(self.swaps, self._dockings)
+            self.swap_at = (math.floor(now / self.slot_s + 1e-9) + 1 + slots) * self.slot_s
             self._dockings += 1
         if now >= self.swap_at:
             assert self.docked_at is not None
-            slots = round((self.swap_at - self.docked_at) / self.slot_s)
+            slots = round(self.swap_at / self.slot_s) - math.floor(self.docked_at / self.slot_s + 1e-9) - 1
             self.swap_at = self.docked_at = None
             self.swaps += 1
             self._dockings = 0

@@ -23,7 +23,7 @@ from typing import Any, Literal
 from policies.estimate import Estimates, FlightEstimator, calibrated
 from policies.exact.evaluation import exact_figures
 from policies.exact.solver import solve_average
-from policies.world.model import IntArray, Model
+from policies.world.model import PAPER, IntArray, Model
 from policies.world.scenario import Scenario, from_dict
 
 Rule = Literal["certainty", "optimism", "sampling"]
@@ -37,11 +37,11 @@ Evaluator = Callable[[Scenario, IntArray], float]
 
 
 def solve_optimum(scenario: Scenario) -> IntArray:
-    return solve_average(Model(scenario)).policy
+    return solve_average(Model(scenario, PAPER)).policy
 
 
 def exact_gain(scenario: Scenario, actions: IntArray) -> float:
-    return exact_figures(scenario, actions).gain
+    return exact_figures(scenario, actions, PAPER).gain
 
 
 @dataclass(frozen=True)

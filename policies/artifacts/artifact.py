@@ -3,7 +3,8 @@
 An artifact is a directory:
 
 - `manifest.json`: `format` ("fast-or-slow/policy"), `format_version` (1), the full `scenario`
-  (`Scenario.to_dict()`) and its `scenario_fingerprint`, `algorithm`, `objective`,
+  (`Scenario.to_dict()`) and its `scenario_fingerprint`, the `world` it was made in ("flight" or
+  "paper"; absent in artifacts older than the flight world, which were all "paper"), `algorithm`, `objective`,
   `hyperparameters`, `steps`, `seed`, `created` (ISO 8601, UTC), `files` (SHA-256 of each data
   file) and `figures` (the exact figures of the greedy policy, `policies.exact.evaluation`);
 - `policy.npz`: the array `actions` (int, shape (G, E+1), `actions[g, e]` the speed level at global
@@ -33,7 +34,7 @@ from policies.exact.evaluation import exact_figures, model_of
 from policies.exact.policy_check import PolicyError, check_policy
 from policies.io.bounded_read import InputFileError, check_regular_file, read_json_file
 from policies.io.finite_json import dumps_finite
-from policies.world.model import IntArray
+from policies.world.model import DEFAULT_WORLD, WORLDS, IntArray, World
 from policies.world.scenario import Scenario, ScenarioError, from_dict
 
 FORMAT = "fast-or-slow/policy"
@@ -84,6 +85,12 @@ class PolicyArtifact:
     def objective(self) -> str:
         return str(self.manifest["objective"])
 
+    @property
+    def world(self) -> World:
+        """The world the policy was made in (artifacts from before the flight world: "paper")."""
+        world: World = self.manifest.get("world", "paper")
+        return world
+
 
 def sha256_of(path: Path) -> str:
     digest = hashlib.sha256()
@@ -103,16 +110,19 @@ def write_artifact(
     hyperparameters: dict[str, Any],
     steps: int | None,
     seed: int | None,
+    world: World = DEFAULT_WORLD,
     weights: dict[str, NDArray[Any]] | None = None,
 ) -> Path:
     """Write the artifact directory `path` (created if needed, its two files replaced) and return it."""
     out = Path(path)
+    if world not in WORLDS:
+        raise ArtifactError(f"{out}: world {world!r} is not one of {', '.join(WORLDS)}")
     if objective not in OBJECTIVES:
         raise ArtifactError(f"{out}: objective {objective!r} is not one of {', '.join(OBJECTIVES)}")
     if not algorithm:
         raise ArtifactError(f"{out}: algorithm must be named")
     try:
-        table = check_policy(model_of(scenario), actions)
+        table = check_policy(model_of(scenario, world), actions)
     except PolicyError as exc:
         raise ArtifactError(f"{out}: {exc}") from None
     try:
@@ -120,7 +130,7 @@ def write_artifact(
     except (TypeError, ValueError) as exc:
         raise ArtifactError(f"{out}: hyperparameters must be plain, finite JSON data ({exc})") from None
     arrays = _arrays(out, table, weights or {})
-    figures = exact_figures(scenario, table).to_dict()
+    figures = exact_figures(scenario, table, world).to_dict()
     if out.exists() and not out.is_dir():
         raise ArtifactError(f"{out}: exists and is not a directory")
     try:
@@ -132,6 +142,7 @@ def write_artifact(
             "format_version": FORMAT_VERSION,
             "scenario": scenario.to_dict(),
             "scenario_fingerprint": scenario.fingerprint(),
+            "world": world,
             "algorithm": algorithm,
             "objective": objective,
             "hyperparameters": hyper_json,
@@ -243,6 +254,8 @@ def _read_manifest(where: Path) -> dict[str, Any]:
                             f"got {manifest['objective']!r}")
     if not isinstance(manifest["scenario_fingerprint"], str):
         raise ArtifactError(f"{file}: scenario_fingerprint: expected a string")
+    if manifest.get("world", "paper") not in WORLDS:
+        raise ArtifactError(f"{file}: world: {manifest['world']!r} is not one of {', '.join(WORLDS)}")
     return manifest
 
 

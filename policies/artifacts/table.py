@@ -1,7 +1,8 @@
 """The table export: a policy as plain JSON, for flying it without numpy archives.
 
 `{"format": "fast-or-slow/policy-table", "format_version": 1, "scenario": {...},
-"scenario_fingerprint": ..., "algorithm": ..., "objective": ..., "source_sha256": ...,
+"scenario_fingerprint": ..., "world": "flight" | "paper", "algorithm": ..., "objective": ...,
+"source_sha256": ...,
 "actions_sha256": ..., "actions": [[...], ...]}` with `actions[g][e]` the speed level at global
 location `g` (= cell·L + location) with energy `e`, `0 ≤ e ≤ E` (entry `e = 0` unused, 0).
 `actions_sha256` is the SHA-256 of the compact JSON of `actions`
@@ -34,6 +35,7 @@ def table_document(artifact: PolicyArtifact) -> dict[str, Any]:
         "format_version": TABLE_FORMAT_VERSION,
         "scenario": artifact.scenario.to_dict(),
         "scenario_fingerprint": artifact.scenario.fingerprint(),
+        "world": artifact.world,
         "algorithm": artifact.algorithm,
         "objective": artifact.objective,
         "source_sha256": artifact.manifest["files"][POLICY_FILE],

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from policies.artifacts.artifact import ArtifactError, read_artifact, scenario_differences
 from policies.artifacts.table import TABLE_FORMAT, TABLE_FORMAT_VERSION, actions_checksum
 from policies.io.bounded_read import read_json_file
+from policies.world.model import WORLDS, World
 from policies.world.scenario import Scenario, ScenarioError, from_dict
 
 MAX_TABLE_BYTES = 64 << 20
@@ -79,6 +80,8 @@ class TablePolicy:
     objective: str = ""
     source: str = "<memory>"
     """Where the table was read from."""
+    world: World = "paper"
+    """The world the table was made in (tables older than the flight world: "paper")."""
 
     @classmethod
     def load(cls, path: str | Path, scenario: Scenario | None = None) -> TablePolicy:
@@ -92,7 +95,7 @@ class TablePolicy:
                 raise TableError(str(exc)) from None
             assert artifact.scenario is not None
             return cls(checked_actions(artifact.actions, artifact.scenario, str(where)), artifact.scenario,
-                       artifact.algorithm, artifact.objective, str(where))
+                       artifact.algorithm, artifact.objective, str(where), artifact.world)
         doc = read_json_file(where, MAX_TABLE_BYTES, what="policy table", error=TableError,
                              missing=f"{where}: no such policy table")
         return cls.from_document(doc, str(where), scenario)
@@ -126,7 +129,11 @@ class TablePolicy:
                 joined = "; ".join(d.replace(": artifact ", ": table ") for d in differences)
                 raise TableError(f"{source}: made for another scenario: {joined}")
         actions = checked_actions(doc["actions"], made_for, source)
-        return cls(actions, made_for, str(doc.get("algorithm", "")), str(doc.get("objective", "")), source)
+        world = doc.get("world", "paper")
+        if world not in WORLDS:
+            raise TableError(f"{source}: world: {world!r} is not one of {', '.join(WORLDS)}")
+        return cls(actions, made_for, str(doc.get("algorithm", "")), str(doc.get("objective", "")), source,
+                   world)
 
     def speed_level(self, g: int, e: int) -> int:
         """The speed level at global location `g` with energy `e` (1 ≤ e ≤ E)."""

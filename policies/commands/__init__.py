@@ -9,6 +9,7 @@ from typing import Any, TypeAlias
 
 from policies.io.finite_json import dumps_finite
 from policies.io.writable import OutputPathError, check_writable_dir, check_writable_file
+from policies.world.model import DEFAULT_WORLD, WORLDS
 from policies.world.scenario import Scenario, load
 
 Subparsers: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
@@ -21,6 +22,13 @@ class CommandError(ValueError):
 __all__ = ["SCENARIO_HELP", "CommandError", "Subparsers", "emit", "load_scenario"]
 
 SCENARIO_HELP = "a scenario file, or the name of a shipped scenario (paper, tiny)"
+
+
+def add_world_argument(p: argparse.ArgumentParser, help_suffix: str = "") -> None:
+    """`--world {flight,paper}`: the world as flown (default), or the paper's abstract one."""
+    p.add_argument("--world", choices=WORLDS, default=None if help_suffix else DEFAULT_WORLD,
+                   help="flight: the world as flown, time away and vehicle limits included (default); "
+                        "paper: the paper's abstract world, z standing for the whole time away" + help_suffix)
 
 
 def load_scenario(value: str) -> Scenario:

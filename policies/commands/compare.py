@@ -11,7 +11,15 @@ import argparse
 import sys
 from typing import Any
 
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario, options
+from policies.commands import (
+    SCENARIO_HELP,
+    CommandError,
+    Subparsers,
+    add_world_argument,
+    emit,
+    load_scenario,
+    options,
+)
 from policies.exact.evaluation import Figures
 from policies.study.compare import AGENTS, compare
 
@@ -27,6 +35,7 @@ def register(subparsers: Subparsers) -> None:
                    help="environment steps per run (default 50000)")
     p.add_argument("--charging-time", type=options.CHARGING_TIME, metavar="Z",
                    help="use this mean charging time z")
+    add_world_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=run)
 
@@ -41,14 +50,17 @@ def run(args: argparse.Namespace) -> int:
     def progress(agent: str, seed: int, f: Figures) -> None:
         print(f"  {agent} seed {seed}: gain {f.gain:.4f}", file=sys.stderr)
 
-    optima, summaries = compare(scenario, args.agents, range(args.seeds), args.steps, on_run=progress)
+    optima, summaries = compare(scenario, args.agents, range(args.seeds), args.steps, on_run=progress,
+                                world=args.world)
     if args.json:
-        result: dict[str, Any] = {"scenario": scenario.name, "z": scenario.z, "steps": args.steps,
+        result: dict[str, Any] = {"scenario": scenario.name, "world": args.world, "z": scenario.z,
+                                  "steps": args.steps,
                                   "optimal_gain": optima.gain, "optimal_value_start": optima.value_start,
                                   "agents": [s.to_dict() for s in summaries]}
         emit(result, True)
         return 0
-    print(f"{scenario.name} (z = {scenario.z:g}), {args.steps} steps, seeds 0..{args.seeds - 1}: "
+    print(f"{scenario.name} ({args.world} world, z = {scenario.z:g}), {args.steps} steps, "
+          f"seeds 0..{args.seeds - 1}: "
           f"optimal gain {optima.gain:.4f}, optimal value at start {optima.value_start:.3f}")
     print(f"{'agent':<18} {'gain IQM [95% CI]':>28} {'of optimal gain':>28} {'of optimal value_start':>28}")
     for s in summaries:

@@ -14,7 +14,15 @@ from pathlib import Path
 from typing import Any
 
 from policies.artifacts.artifact import PolicyArtifact, read_artifact
-from policies.commands import SCENARIO_HELP, Subparsers, emit, load_scenario, output_file
+from policies.commands import (
+    SCENARIO_HELP,
+    CommandError,
+    Subparsers,
+    add_world_argument,
+    emit,
+    load_scenario,
+    output_file,
+)
 
 EXPORT_FORMATS: dict[str, str] = {
     "table": "policies.artifacts.table:write_table",
@@ -29,6 +37,7 @@ def register(subparsers: Subparsers) -> None:
     p.add_argument("--format", required=True, choices=sorted(EXPORT_FORMATS))
     p.add_argument("--out", required=True, metavar="FILE", help="where to write")
     p.add_argument("--scenario", help=f"{SCENARIO_HELP}; refuse the artifact unless made for it")
+    add_world_argument(p, "; refuse the artifact unless made in it (default: any; the export records it)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=run)
 
@@ -42,8 +51,11 @@ def exporter(name: str) -> Callable[[PolicyArtifact, str | Path], Path]:
 def run(args: argparse.Namespace) -> int:
     wanted = load_scenario(args.scenario) if args.scenario else None
     artifact = read_artifact(args.artifact, wanted)
+    if args.world is not None and artifact.world != args.world:
+        raise CommandError(f"{args.artifact}: made in the {artifact.world} world, not the {args.world} world")
     out = output_file(args.out, "--out")
     written = exporter(args.format)(artifact, out)
-    result: dict[str, Any] = {"format": args.format, "out": str(written), "algorithm": artifact.algorithm}
+    result: dict[str, Any] = {"format": args.format, "out": str(written), "algorithm": artifact.algorithm,
+                              "world": artifact.world}
     emit(result, args.json)
     return 0

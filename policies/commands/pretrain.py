@@ -19,7 +19,7 @@ from policies.commands import Subparsers, emit, output_dir
 from policies.exact.evaluation import exact_figures
 from policies.exact.solver import solve_average, solve_discounted
 from policies.learn.d3ql_config import D3QLConfig, Objective
-from policies.world.model import Model
+from policies.world.model import FLIGHT, PAPER, Model, World
 from policies.world.scenario import load
 
 
@@ -28,22 +28,28 @@ class Pretrained:
     scenario: str
     objective: Objective
     steps: int
+    world: World = FLIGHT
     seeds: tuple[int, ...] = (0, 1, 2)
     n_envs: int = D3QLConfig.n_envs
     """Environments stepped together (tiny wants more gradient steps per slot: fewer environments)."""
 
     @property
     def name(self) -> str:
-        return pretrained.path(self.scenario, "d3ql", self.objective).name
+        return pretrained.path(self.scenario, "d3ql", self.objective, self.world).name
 
 
 SHIPPED = (
     Pretrained("paper", "average", 50_000),
     Pretrained("paper", "discounted", 50_000),
-    Pretrained("tiny", "average", 20_000, n_envs=8),
-    Pretrained("tiny", "discounted", 20_000, n_envs=8),
+    Pretrained("paper", "average", 50_000, PAPER),
+    Pretrained("paper", "discounted", 50_000, PAPER),
+    Pretrained("tiny", "average", 20_000, PAPER, n_envs=8),
+    Pretrained("tiny", "discounted", 20_000, PAPER, n_envs=8),
 )
-"""What `policies/pretrained/` holds: the paper's budget (5·10^4 steps) on `paper`."""
+"""What `policies/pretrained/` holds: the paper's budget (5·10^4 steps) on `paper`, in the flight world
+(what the companion flies) and in the paper's (what `policies experiments` reproduces). Tiny's flight
+world has no room to fly (its 12 units barely cover the trip to the station), so it ships paper-world
+policies only."""
 
 
 def register(subparsers: Subparsers) -> None:
@@ -67,14 +73,15 @@ def run(args: argparse.Namespace) -> int:
             continue
         scenario = load(entry.scenario)
         config = D3QLConfig(objective=entry.objective, n_envs=entry.n_envs)
-        model = Model(scenario)
+        world = entry.world
+        model = Model(scenario, world)
         figure = "gain" if entry.objective == "average" else "value_start"
         if entry.objective == "average":
             best = solve_average(model).gain
         else:
-            best = exact_figures(scenario, solve_discounted(model).policy).value_start
-        runs = [train(scenario, entry.steps, seed, config) for seed in entry.seeds]
-        scores = [getattr(exact_figures(scenario, r.actions), figure) / best for r in runs]
+            best = exact_figures(scenario, solve_discounted(model).policy, world).value_start
+        runs = [train(scenario, entry.steps, seed, config, world=world) for seed in entry.seeds]
+        scores = [getattr(exact_figures(scenario, r.actions, world), figure) / best for r in runs]
         pick = max(range(len(runs)), key=lambda k: scores[k])
         result = runs[pick]
         hyperparameters: dict[str, Any] = config.to_dict()
@@ -82,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
         hyperparameters["selection"] = f"best of seeds {list(entry.seeds)} by exact {figure}"
         write_artifact(args.out / entry.name, scenario, result.actions, algorithm="d3ql",
                        objective=entry.objective, hyperparameters=hyperparameters, steps=result.steps,
-                       seed=entry.seeds[pick], weights=dict(result.weights))
-        figures = exact_figures(scenario, result.actions)
+                       seed=entry.seeds[pick], world=world, weights=dict(result.weights))
+        figures = exact_figures(scenario, result.actions, world)
         summary[entry.name] = {"seed": entry.seeds[pick], "gain": figures.gain,
                                "value_start": figures.value_start, "fraction_of_optimum": scores[pick],
                                "fractions_of_all_seeds": ", ".join(f"{x:.4f}" for x in scores)}

@@ -1,4 +1,4 @@
-"""`policies solve SCENARIO --objective {discounted,average} [--out ARTIFACT] [--json]`."""
+"""`policies solve SCENARIO --objective {discounted,average} [--world W] [--out ARTIFACT] [--json]`."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from policies.commands import (
     SCENARIO_HELP,
     CommandError,
     Subparsers,
+    add_world_argument,
     emit,
     load_scenario,
     options,
@@ -28,6 +29,7 @@ def register(subparsers: Subparsers) -> None:
         "--gamma", type=options.number(0.0, 1.0, high_open=True),
         help="discount for --objective discounted (default: the scenario's)",
     )
+    add_world_argument(p)
     p.add_argument("--out", metavar="ARTIFACT", help="write the optimal policy as an artifact directory")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=run)
@@ -41,9 +43,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--gamma: expected a discount in [0, 1), got {args.gamma}")
     if args.out:
         output_dir(args.out, "--out")
-    model = model_of(scenario)
+    model = model_of(scenario, args.world)
     start = time.perf_counter()
-    result: dict[str, Any] = {"scenario": scenario.name, "objective": args.objective}
+    result: dict[str, Any] = {"scenario": scenario.name, "world": args.world, "objective": args.objective}
     if args.objective == "discounted":
         disc = solve_discounted(model, args.gamma)
         seconds = time.perf_counter() - start
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         seconds = time.perf_counter() - start
         policy, iterations = avg.policy, avg.iterations
         hyper = {"method": "policy iteration (multichain, Howard)"}
-    figures = exact_figures(scenario, policy)
+    figures = exact_figures(scenario, policy, args.world)
     result.update(figures.to_dict())
     if args.objective == "discounted" and args.gamma is not None:
         # value_start is with the scenario's γ; the solver's own γ gives this one.
@@ -71,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
             hyperparameters=hyper,
             steps=None,
             seed=None,
+            world=args.world,
         )
         result["artifact"] = str(out)
     emit(result, args.json)

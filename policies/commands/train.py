@@ -10,7 +10,15 @@ import argparse
 import importlib
 from typing import TypeVar
 
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, load_scenario, options, output_dir
+from policies.commands import (
+    SCENARIO_HELP,
+    CommandError,
+    Subparsers,
+    add_world_argument,
+    load_scenario,
+    options,
+    output_dir,
+)
 from policies.learn.hyperparameters import flag, from_arguments
 from policies.world.scenario import Scenario
 
@@ -34,6 +42,7 @@ def add_run_arguments(p: argparse.ArgumentParser, *, seed_help: str) -> None:
                    help="environment steps (slots summed over the batch)")
     p.add_argument("--seed", type=options.SEED, required=True, help=seed_help)
     p.add_argument("--out", required=True, metavar="ARTIFACT", help="artifact directory to write")
+    add_world_argument(p)
 
 
 def add_output_arguments(p: argparse.ArgumentParser) -> None:

@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.steps, unit="step", unit_scale=True, disable=args.no_progress, desc="d3ql")
 
     def show(progress: Progress) -> None:
-        figures = exact_figures(scenario, progress.actions)
+        figures = exact_figures(scenario, progress.actions, args.world)
         shown = {"gain": f"{figures.gain:.4f}", "eps": f"{progress.epsilon:.2f}",
                  "steps/s": f"{progress.steps_per_second:,.0f}"}
         if config.objective == "discounted":
@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(shown)
         bar.update(min(progress.steps, args.steps) - bar.n)
 
-    result = train(scenario, args.steps, args.seed, config, report_every=report_every, on_progress=show)
+    result = train(scenario, args.steps, args.seed, config, report_every=report_every, on_progress=show,
+                   world=args.world)
     bar.close()
     hyperparameters: dict[str, Any] = config.to_dict()
     hyperparameters["gamma"] = config.average_gamma if config.objective == "average" else scenario.gamma
@@ -63,11 +64,12 @@ def run(args: argparse.Namespace) -> int:
         hyperparameters=hyperparameters,
         steps=result.steps,
         seed=args.seed,
+        world=args.world,
         weights=dict(result.weights),
     )
-    summary: dict[str, Any] = {"scenario": scenario.name, "algorithm": "d3ql", "objective": config.objective,
-                               "steps": result.steps}
-    summary.update(exact_figures(scenario, result.actions).to_dict())
+    summary: dict[str, Any] = {"scenario": scenario.name, "world": args.world, "algorithm": "d3ql",
+                               "objective": config.objective, "steps": result.steps}
+    summary.update(exact_figures(scenario, result.actions, args.world).to_dict())
     summary.update({"seconds": result.seconds, "steps_per_second": result.steps / result.seconds,
                     "artifact": str(out)})
     emit(summary, args.json)

@@ -23,7 +23,7 @@ def register(subparsers: Subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario, config = run_inputs(args, QLearningConfig, environments="envs")
-    result = train(scenario, args.steps, args.seed, config, progress=not args.no_progress)
+    result = train(scenario, args.steps, args.seed, config, progress=not args.no_progress, world=args.world)
     hyper = dataclasses.asdict(config)
     hyper["gamma"] = scenario.gamma if config.gamma is None else config.gamma
     out = write_artifact(
@@ -35,8 +35,10 @@ def run(args: argparse.Namespace) -> int:
         hyperparameters=hyper,
         steps=result.steps,
         seed=args.seed,
+        world=args.world,
     )
-    summary: dict[str, Any] = {"scenario": scenario.name, "algorithm": "qlearning", "steps": result.steps}
+    summary: dict[str, Any] = {"scenario": scenario.name, "world": args.world, "algorithm": "qlearning",
+                               "steps": result.steps}
     summary.update(result.curve[-1].figures.to_dict())
     summary.update(
         {

@@ -16,6 +16,7 @@ from statistics import NormalDist
 import numpy as np
 
 from policies.exact.policy_check import (
+    at_returns,
     charging_discount,
     check_policy,
     cycle_ratio,
@@ -23,15 +24,15 @@ from policies.exact.policy_check import (
     return_cycles,
     solve_return_values,
 )
-from policies.world.model import FloatArray, IntArray, Model
+from policies.world.model import DEFAULT_WORLD, FloatArray, IntArray, Model, World
 from policies.world.scenario import Scenario
 from policies.world.simulator import BatchSimulator
 
 
 @lru_cache(maxsize=32)
-def model_of(scenario: Scenario) -> Model:
-    """One `Model` per scenario, so that repeated evaluations reuse its arrays."""
-    return Model(scenario)
+def model_of(scenario: Scenario, world: World = DEFAULT_WORLD) -> Model:
+    """One `Model` per scenario and world, so that repeated evaluations reuse its arrays."""
+    return Model(scenario, world)
 
 
 @dataclass(frozen=True)
@@ -51,22 +52,26 @@ class Figures:
         return asdict(self)
 
 
-def exact_figures(scenario: Scenario, policy: IntArray) -> Figures:
-    """Gain, throughput, energy per slot (renewal-reward) and discounted start value of `policy`."""
-    model = model_of(scenario)
+def exact_figures(scenario: Scenario, policy: IntArray, world: World = DEFAULT_WORLD) -> Figures:
+    """Gain, throughput, energy per slot (renewal-reward) and discounted start value of `policy`
+    in `world` (the flight world unless told otherwise)."""
+    model = model_of(scenario, world)
     actions = check_policy(model, policy)
     E = model.E
     fl = flights(model, actions, scenario.gamma)
-    next_return = fl.target[:, E]
+    next_return = at_returns(model, fl.target)
     cycles = return_cycles(next_return)
-    # The start state (0, E) is itself a return point: g = 0.
-    slots = fl.slots[:, E]
-    gain = cycle_ratio(cycles, fl.reward[:, E], slots)[0]
-    throughput = cycle_ratio(cycles, fl.packets[:, E], slots)[0]
-    energy = cycle_ratio(cycles, fl.energy[:, E], slots)[0]
+    slots = at_returns(model, fl.slots)
+    # The start state (0, E) flies to its first return point, then round the cycle that reaches.
+    first = int(fl.target[0, E])
+    gain = cycle_ratio(cycles, at_returns(model, fl.reward), slots)[first]
+    throughput = cycle_ratio(cycles, at_returns(model, fl.packets), slots)[first]
+    energy = cycle_ratio(cycles, at_returns(model, fl.energy), slots)[first]
     assert fl.discounted_reward is not None and fl.discount is not None
-    x = solve_return_values(next_return, fl.discounted_reward[:, E], fl.discount[:, E])
-    return Figures(float(gain), float(throughput), float(energy), float(x[0]))
+    x = solve_return_values(next_return, at_returns(model, fl.discounted_reward),
+                            at_returns(model, fl.discount))
+    value = fl.discounted_reward[0, E] + fl.discount[0, E] * x[first]
+    return Figures(float(gain), float(throughput), float(energy), float(value))
 
 
 def discounted_values(model: Model, policy: IntArray, gamma: float) -> FloatArray:
@@ -74,13 +79,18 @@ def discounted_values(model: Model, policy: IntArray, gamma: float) -> FloatArra
     if not 0.0 <= gamma < 1.0:
         raise ValueError(f"discount gamma must be in [0, 1), got {gamma!r}")
     actions = check_policy(model, policy)
-    E = model.E
     fl = flights(model, actions, gamma)
     assert fl.discounted_reward is not None and fl.discount is not None
-    x = solve_return_values(fl.target[:, E], fl.discounted_reward[:, E], fl.discount[:, E])
+    # x: the value of each return point (g, return_energy[g]).
+    x = solve_return_values(at_returns(model, fl.target), at_returns(model, fl.discounted_reward),
+                            at_returns(model, fl.discount))
     values = np.empty(model.n_states)
     values[: model.n_flying] = (fl.discounted_reward + fl.discount * x[fl.target]).ravel()
-    values[model.n_flying :] = charging_discount(gamma, model.scenario.z) * x
+    k = charging_discount(gamma, model.scenario.z)
+    values[model.n_flying : model.n_flying + model.G] = k * gamma**model.back_slots * x
+    index, _, where, left = model.chain
+    if len(index):
+        values[index] = gamma**left * np.where(model.chain_before_swap, k, 1.0) * x[where]
     return values
 
 
@@ -111,6 +121,7 @@ def monte_carlo(
     runs: int,
     seed: int,
     confidence: float = 0.95,
+    world: World = DEFAULT_WORLD,
 ) -> MonteCarloEstimate:
     """Fly `runs` environments for `slots` slots each with the batched simulator, seeded."""
     if runs < 2:
@@ -119,9 +130,9 @@ def monte_carlo(
         raise ValueError(f"monte_carlo needs at least 1 slot, got {slots}")
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    model = model_of(scenario)
+    model = model_of(scenario, world)
     actions = check_policy(model, policy)
-    sim = BatchSimulator(scenario, n=runs, seed=seed)
+    sim = BatchSimulator(scenario, n=runs, seed=seed, world=world)
     reward = np.zeros(runs)
     packets = np.zeros(runs)
     energy = np.zeros(runs)

@@ -16,6 +16,7 @@ long-run gain. Pointer doubling on that graph keeps everything vectorised.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,45 +77,57 @@ def charging_discount(gamma: float, z: float) -> float:
     return gamma * q / (1.0 - gamma * (1.0 - q))
 
 
+def away_discount(model: Model, gamma: float) -> FloatArray:
+    """E[γ^T] over the time away from each g: out slots, the geometric swap, back slots, shape (G,)."""
+    k = charging_discount(gamma, model.scenario.z)
+    d: FloatArray = np.power(gamma, model.out_slots + model.back_slots) * k
+    return d
+
+
 def flights(model: Model, actions: IntArray, gamma: float | None = None) -> Flights:
-    """Sweep `e = 0..E`: each state's flight is one slot followed by an already known flight."""
+    """Sweep `e = 0..E`: each state's flight is one slot followed by an already known flight, or
+    the time away (its expected slots `model.away_slots`) back to its own return point."""
     G, E = model.G, model.E
-    z = model.scenario.z
     gs = np.arange(G)
     target = np.empty((G, E + 1), dtype=np.int64)
     reward = np.empty((G, E + 1))
     slots = np.empty((G, E + 1))
     packets = np.empty((G, E + 1))
     energy = np.empty((G, E + 1))
-    target[:, 0] = gs
-    reward[:, 0] = 0.0
-    slots[:, 0] = 1.0 + z
-    packets[:, 0] = 0.0
-    energy[:, 0] = 0.0
     disc_reward = disc = None
+    away_disc = np.zeros(G)
     if gamma is not None:
         disc_reward = np.empty((G, E + 1))
         disc = np.empty((G, E + 1))
-        disc_reward[:, 0] = 0.0
-        # V(g, 0) = γ·V(CH g): the depleted slot earns nothing.
-        disc[:, 0] = gamma * charging_discount(gamma, z)
+        away_disc = away_discount(model, gamma)
 
     r_table, cost, adv = model.flying_reward, model.energy_cost, model.advance
+    flies, away_slots = model.flies, model.away_slots
     mean_packets = model.mean_packets
-    for e in range(1, E + 1):
+    for e in range(E + 1):
         a = actions[:, e]
-        g2 = (gs + adv[a]) % G
-        e2 = np.maximum(e - cost[a], 0)
-        r = r_table[gs, a]
-        target[:, e] = target[g2, e2]
-        reward[:, e] = r + reward[g2, e2]
-        slots[:, e] = 1.0 + slots[g2, e2]
-        packets[:, e] = mean_packets + packets[g2, e2]
-        energy[:, e] = cost[a] + energy[g2, e2]
+        flown = flies[gs, e, a]
+        g2 = np.where(flown, (gs + adv[a]) % G, 0)
+        e2 = np.where(flown, np.maximum(e - cost[a], 0), 0)
+        r = np.where(flown, r_table[gs, a], 0.0)
+        target[:, e] = np.where(flown, target[g2, e2], gs)
+        reward[:, e] = np.where(flown, r + reward[g2, e2], 0.0)
+        slots[:, e] = np.where(flown, 1.0 + slots[g2, e2], away_slots)
+        packets[:, e] = np.where(flown, mean_packets + packets[g2, e2], 0.0)
+        energy[:, e] = np.where(flown, cost[a] + energy[g2, e2], 0.0)
         if disc_reward is not None and disc is not None and gamma is not None:
-            disc_reward[:, e] = r + gamma * disc_reward[g2, e2]
-            disc[:, e] = gamma * disc[g2, e2]
+            disc_reward[:, e] = np.where(flown, r + gamma * disc_reward[g2, e2], 0.0)
+            disc[:, e] = np.where(flown, gamma * disc[g2, e2], away_disc)
     return Flights(target, reward, slots, packets, energy, disc_reward, disc)
+
+
+Table = TypeVar("Table", FloatArray, IntArray)
+
+
+def at_returns(model: Model, table: Table) -> Table:
+    """A (G, E+1) table read at each g's return point (g, return_energy[g]), shape (G,)."""
+    out: Table = table[np.arange(model.G), model.return_energy]
+    return out
 
 
 def doubling_rounds(n: int) -> int:

@@ -19,6 +19,7 @@ import numpy as np
 
 from policies.exact.evaluation import discounted_values
 from policies.exact.policy_check import (
+    at_returns,
     check_policy,
     cycle_ratio,
     flights,
@@ -62,17 +63,17 @@ class AverageSolution:
 
 def _decision_q(model: Model, values: FloatArray, gamma: float) -> FloatArray:
     """r(g, a) + γ·values(next) for every flying state and action, shape (G, E+1, A)."""
-    q: FloatArray = model.flying_reward[:, None, :] + gamma * values[model.flying_next]
+    q: FloatArray = model.slot_reward + gamma * values[model.flying_next]
     return q
 
 
-def _improve(q: FloatArray, current: IntArray, tol: float) -> IntArray:
-    """Greedy policy over decision states (e ≥ 1), keeping the current action unless beaten by > tol."""
+def _improve(model: Model, q: FloatArray, current: IntArray, tol: float) -> IntArray:
+    """Greedy policy over decision states, keeping the current action unless beaten by > tol."""
     best = q.max(axis=2)
     keep = np.take_along_axis(q, current[:, :, None], axis=2)[:, :, 0] >= best - tol
     greedy = np.argmax(q >= best[:, :, None] - tol, axis=2)  # lowest level among the (near) best
     policy = np.where(keep, current, greedy).astype(np.int64)
-    policy[:, 0] = 0
+    policy[~model.deciding] = 0  # no decision there: 0, so that tables compare
     return policy
 
 
@@ -89,7 +90,7 @@ def solve_discounted(model: Model, gamma: float | None = None) -> DiscountedSolu
     policy = np.zeros((model.G, model.E + 1), dtype=np.int64)
     for iteration in range(1, MAX_POLICY_ITERATIONS + 1):
         values = discounted_values(model, policy, gamma)
-        improved = _improve(_decision_q(model, values, gamma), policy, tol)
+        improved = _improve(model, _decision_q(model, values, gamma), policy, tol)
         if np.array_equal(improved, policy):
             return DiscountedSolution(values, policy, iteration, gamma)
         policy = improved
@@ -108,22 +109,27 @@ def value_iteration(
         delta = float(np.abs(new - v).max())
         v = new
         if delta * gamma / (1.0 - gamma) < tol:
-            policy = _improve(_decision_q(model, v, gamma), policy, _tolerance(model))
+            policy = _improve(model, _decision_q(model, v, gamma), policy, _tolerance(model))
             return DiscountedSolution(v, policy, iteration, gamma)
     raise SolverError(f"value iteration did not converge in {max_iterations} iterations")
 
 
-def _bellman_discounted(model: Model, v: FloatArray, gamma: float) -> FloatArray:
-    G, E = model.G, model.E
+def _bellman(model: Model, v: FloatArray, gamma: float) -> FloatArray:
+    """One sweep of the Bellman optimality operator over every state (γ = 1: undiscounted)."""
     out = np.empty_like(v)
-    fly = _decision_q(model, v, gamma).max(axis=2)
-    charging = v[model.n_flying :]
-    fly[:, 0] = gamma * charging  # depleted: the slot spent leaving, reward 0
-    out[: model.n_flying] = fly.ravel()
+    # A state that leaves has the same (zero-reward) successor under every action.
+    out[: model.n_flying] = _decision_q(model, v, gamma).max(axis=2).ravel()
     q = model.swap_probability
-    full = v[: model.n_flying].reshape(G, E + 1)[:, E]
-    out[model.n_flying :] = gamma * (q * full + (1.0 - q) * charging)
+    ch = slice(model.n_flying, model.n_flying + model.G)
+    out[ch] = gamma * (q * v[model.resume_state] + (1.0 - q) * v[ch])
+    index, nxt, _, _ = model.chain
+    if len(index):
+        out[index] = gamma * v[nxt]
     return out
+
+
+def _bellman_discounted(model: Model, v: FloatArray, gamma: float) -> FloatArray:
+    return _bellman(model, v, gamma)
 
 
 # --------------------------------------------------------------------------------------------
@@ -132,18 +138,26 @@ def _bellman_discounted(model: Model, v: FloatArray, gamma: float) -> FloatArray
 
 def evaluate_average(model: Model, policy: IntArray) -> tuple[FloatArray, FloatArray]:
     """Gain and bias of every state under `policy` (renewal-reward per return cycle), each (n_states,)."""
-    G, E, z = model.G, model.E, model.scenario.z
+    z = model.scenario.z
     fl = flights(model, policy)
-    next_return = fl.target[:, E]
+    next_return = at_returns(model, fl.target)
     cycles = return_cycles(next_return)
-    rho = cycle_ratio(cycles, fl.reward[:, E], fl.slots[:, E])  # per return point
-    x = relative_return_values(next_return, cycles, fl.reward[:, E] - rho * fl.slots[:, E])
+    reward, slots = at_returns(model, fl.reward), at_returns(model, fl.slots)
+    rho = cycle_ratio(cycles, reward, slots)  # per return point
+    x = relative_return_values(next_return, cycles, reward - rho * slots)
     rho_fly = rho[fl.target]
-    gains = np.concatenate([rho_fly.ravel(), rho])
-    bias_fly = fl.reward - rho_fly * fl.slots + x[fl.target]
-    # CH(g): z expected slots at gain rho, then the return point (g, E).
-    bias = np.concatenate([bias_fly.ravel(), x - rho * z])
-    assert gains.shape == bias.shape == (G * (E + 1) + G,)
+    gains = np.empty(model.n_states)
+    bias = np.empty(model.n_states)
+    gains[: model.n_flying] = rho_fly.ravel()
+    bias[: model.n_flying] = (fl.reward - rho_fly * fl.slots + x[fl.target]).ravel()
+    # Away: no reward, the expected slots left until the return point at gain rho, then its bias.
+    ch = slice(model.n_flying, model.n_flying + model.G)
+    gains[ch] = rho
+    bias[ch] = x - rho * (z + model.back_slots)
+    index, _, where, left = model.chain
+    if len(index):
+        gains[index] = rho[where]
+        bias[index] = x[where] - rho[where] * (left + np.where(model.chain_before_swap, z, 0.0))
     return gains, bias
 
 
@@ -166,13 +180,13 @@ def solve_average(model: Model, initial: IntArray | None = None) -> AverageSolut
     for iteration in range(warm + 1, warm + MAX_POLICY_ITERATIONS + 1):
         gains, bias = evaluate_average(model, policy)
         next_gain = gains[nxt]
-        improved = _improve(next_gain, policy, tol)
+        improved = _improve(model, next_gain, policy, tol)
         if np.array_equal(improved, policy):
             best_gain = next_gain.max(axis=2, keepdims=True)
-            q = model.flying_reward[:, None, :] + bias[nxt]
+            q = model.slot_reward + bias[nxt]
             # Only actions that keep the best gain may be chosen for their bias.
             q = np.where(next_gain >= best_gain - tol, q, -np.inf)
-            improved = _improve(q, policy, tol)
+            improved = _improve(model, q, policy, tol)
             if np.array_equal(improved, policy):
                 return AverageSolution(
                     float(gains[model.start_state]), bias, policy, iteration, gains
@@ -193,21 +207,13 @@ def relative_value_iteration(
     G, E = model.G, model.E
     h = np.zeros(model.n_states)
     policy = np.zeros((G, E + 1), dtype=np.int64)
-    q_swap = model.swap_probability
     for iteration in range(1, max_iterations + 1):
-        th = np.empty_like(h)
-        fly_h = h[: model.n_flying].reshape(G, E + 1)
-        charging = h[model.n_flying :]
-        fly = _decision_q(model, h, 1.0).max(axis=2)
-        fly[:, 0] = charging
-        th[: model.n_flying] = fly.ravel()
-        th[model.n_flying :] = q_swap * fly_h[:, E] + (1.0 - q_swap) * charging
-        th = tau * th + (1.0 - tau) * h
+        th = tau * _bellman(model, h, 1.0) + (1.0 - tau) * h
         diff = th - h
         lo, hi = float(diff.min()), float(diff.max())
         h = th - th[model.start_state]
         if hi - lo < tol:
-            policy = _improve(_decision_q(model, h, 1.0), policy, _tolerance(model))
+            policy = _improve(model, _decision_q(model, h, 1.0), policy, _tolerance(model))
             gains, _ = evaluate_average(model, policy)
             return AverageSolution((lo + hi) / (2.0 * tau), h, policy, iteration, gains)
     raise SolverError(f"relative value iteration did not converge in {max_iterations} iterations")

@@ -15,9 +15,11 @@ Choices beyond the paper, stated here so a reader can check them:
   slots` long; its target discounts the next value by `γ^τ` (SMDP Q-learning, as
   `policies.learn.qlearning` does). The network only ever sees decision states, and its Q-values there
   equal those of the per-slot MDP that the exact solver uses, so the two compare directly.
-- **Away periods are pooled** (`pool_away_periods`): the swap takes as long wherever it began, so
-  every away transition is valued with the mean `γ^τ` of all away periods seen so far instead of
-  its own sampled one. The learner still knows nothing of `z`; it only stops paying the variance
+- **Away periods are pooled** (`pool_away_periods`): the time away from one location is the same
+  deterministic flight out and back around the same geometric swap every time, so every away
+  transition is valued with the mean `γ^τ` of the away periods seen so far that came back to the
+  same location (in the paper's world, where the time away does not depend on it, of all of them)
+  instead of its own sampled one. The learner still knows nothing of `z`; it only stops paying the variance
   of one geometric draw per sample, which otherwise drowns the low-energy decisions (whether to
   fly one more slot before leaving) on `tiny` and `paper` alike.
 - **Average-reward mode** (`objective="average"`): the user judges a policy by its gain, the
@@ -63,7 +65,7 @@ from policies.learn.d3ql_config import D3QLConfig, Objective
 
 __all__ = ["D3QLConfig", "DuelingQNetwork", "Objective", "Progress", "ReplayBuffer", "TrainResult",
            "double_q_target", "dueling_q", "greedy_actions", "network_from_weights", "train"]
-from policies.world.model import FloatArray, IntArray
+from policies.world.model import DEFAULT_WORLD, FloatArray, IntArray, World
 from policies.world.scenario import Scenario
 from policies.world.simulator import BatchSimulator
 
@@ -143,13 +145,14 @@ class ReplayBuffer:
         self.discounts = np.zeros(capacity, dtype=np.float32)
         self.spans = np.zeros(capacity, dtype=np.float32)
         self.away = np.zeros(capacity, dtype=bool)
+        self.pool = np.zeros(capacity, dtype=np.int64)
         self.next_inputs = np.zeros((capacity, 3), dtype=np.float32)
         self.size = 0
         self._next = 0
 
     def add(self, inputs: NDArray[np.float32], actions: IntArray, rewards: FloatArray,
             discounts: FloatArray, spans: FloatArray, away: NDArray[np.bool_],
-            next_inputs: NDArray[np.float32]) -> None:
+            next_inputs: NDArray[np.float32], pool: IntArray | None = None) -> None:
         k = len(actions)
         idx = (self._next + np.arange(k)) % self.capacity
         self.inputs[idx] = inputs
@@ -158,19 +161,27 @@ class ReplayBuffer:
         self.discounts[idx] = discounts
         self.spans[idx] = spans
         self.away[idx] = away
+        self.pool[idx] = 0 if pool is None else pool
         self.next_inputs[idx] = next_inputs
         self._next = int((self._next + k) % self.capacity)
         self.size = min(self.size + k, self.capacity)
 
-    def sample(self, batch_size: int, away_discount: float | None = None,
-               away_span: float | None = None) -> tuple[torch.Tensor, ...]:
-        """A uniform mini-batch; away periods take the pooled discount and span when given."""
+    def sample(self, batch_size: int, away_discount: FloatArray | float | None = None,
+               away_span: FloatArray | float | None = None) -> tuple[torch.Tensor, ...]:
+        """A uniform mini-batch; away periods take their pool's discount and span when given
+        (an array by pool, or one number for all)."""
         idx = self.rng.integers(0, self.size, size=batch_size)
         discounts, spans = self.discounts[idx], self.spans[idx]
         if away_discount is not None and away_span is not None:
             away = self.away[idx]
-            discounts = np.where(away, np.float32(away_discount), discounts)
-            spans = np.where(away, np.float32(away_span), spans)
+            pool = self.pool[idx]
+            pooled_discount = np.broadcast_to(np.asarray(away_discount, dtype=np.float64), (1,)) if np.ndim(
+                away_discount) == 0 else np.asarray(away_discount)
+            pooled_span = np.broadcast_to(np.asarray(away_span, dtype=np.float64), (1,)) if np.ndim(
+                away_span) == 0 else np.asarray(away_span)
+            pick = pool if len(pooled_discount) > 1 else np.zeros_like(pool)
+            discounts = np.where(away, pooled_discount[pick].astype(np.float32), discounts)
+            spans = np.where(away, pooled_span[pick].astype(np.float32), spans)
         return (
             torch.from_numpy(self.inputs[idx]),
             torch.from_numpy(self.actions[idx]),
@@ -239,12 +250,14 @@ def seed_everything(seed: int, threads: int) -> None:
 
 
 def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None = None, *,
-          report_every: int = 0, on_progress: Callable[[Progress], None] | None = None) -> TrainResult:
-    """Train D3QL for `steps` environment steps; report the greedy policy every `report_every` steps."""
+          report_every: int = 0, on_progress: Callable[[Progress], None] | None = None,
+          world: World = DEFAULT_WORLD) -> TrainResult:
+    """Train D3QL for `steps` environment steps in `world`; report the greedy policy every
+    `report_every` steps."""
     cfg = config or D3QLConfig()
     seed_everything(seed, cfg.torch_threads)
     rng = np.random.default_rng(seed)
-    sim = BatchSimulator(scenario, n=cfg.n_envs, seed=seed)
+    sim = BatchSimulator(scenario, n=cfg.n_envs, seed=seed, world=world)
     A, n = scenario.A, cfg.n_envs
     average = cfg.objective == "average"
     gamma = cfg.average_gamma if average else scenario.gamma
@@ -264,8 +277,11 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     target_every = max(1, cfg.target_update_interval // n)
     # Reward per slot of all experience so far (scaled): the centre ρ̄ of reward centering.
     experience_reward, experience_slots = 0.0, 0
-    # Every away period seen so far: how many, and the sums of their discounts and spans.
-    away_periods, away_discount_sum, away_span_sum = 0, 0.0, 0.0
+    # The away periods seen so far, by the location they came back to (one pool in the paper's
+    # world): how many, and the sums of their discounts and spans.
+    pools = scenario.G if world == "flight" else 1
+    away_periods = np.zeros(pools, dtype=np.int64)
+    away_discount_sum, away_span_sum = np.zeros(pools), np.zeros(pools)
 
     # The decision each environment took last, waiting for the next decision state to close it.
     pending = np.zeros(n, dtype=bool)
@@ -295,13 +311,14 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
                 discount: FloatArray = np.power(gamma, closed_slots, dtype=np.float64)
                 span: FloatArray = (1 - discount) / (1 - gamma)
                 away = closed_slots > 1
+                pool = (sim.g[deciding][close] if pools > 1 else np.zeros(int(close.sum()), dtype=np.int64))
                 buffer.add(pending_inputs[deciding][close], pending_action[deciding][close],
-                           closed_reward, discount, span, away, inputs[close])
+                           closed_reward, discount, span, away, inputs[close], pool)
                 experience_reward += float(closed_reward.sum())
                 experience_slots += int(closed_slots.sum())
-                away_periods += int(away.sum())
-                away_discount_sum += float(discount[away].sum())
-                away_span_sum += float(span[away].sum())
+                np.add.at(away_periods, pool[away], 1)
+                np.add.at(away_discount_sum, pool[away], discount[away])
+                np.add.at(away_span_sum, pool[away], span[away])
             restart = restart_due & deciding
             if restart.any():
                 sim.reset(restart)
@@ -327,9 +344,10 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
             fraction = (it - start_iteration) / max(1, iterations - start_iteration)
             for group in optimizer.param_groups:
                 group["lr"] = cfg.learning_rate * lr_ratio**fraction
+            seen = np.maximum(away_periods, 1)
+            no_pool: tuple[None, None] = (None, None)
+            pooled = (away_discount_sum / seen, away_span_sum / seen) if cfg.pool_away_periods else no_pool
             for _ in range(updates):
-                pooled = (away_discount_sum / away_periods, away_span_sum / away_periods) if (
-                    cfg.pool_away_periods and away_periods) else (None, None)
                 _gradient_step(online, target, optimizer, buffer, cfg, center, *pooled)
             if (it - start_iteration) % target_every == 0:
                 target.load_state_dict(online.state_dict())
@@ -363,7 +381,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
 
 def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: torch.optim.Optimizer,
                    buffer: ReplayBuffer, cfg: D3QLConfig, center: float,
-                   away_discount: float | None, away_span: float | None) -> float:
+                   away_discount: FloatArray | None, away_span: FloatArray | None) -> float:
     """One step on the squared TD error of a uniform mini-batch; returns the batch's mean TD error."""
     s, a, r, discount, span, s_next = buffer.sample(cfg.batch_size, away_discount, away_span)
     with torch.no_grad():

@@ -41,7 +41,7 @@ from tqdm import tqdm
 
 from policies.exact.evaluation import Figures, exact_figures
 from policies.learn.hyperparameters import Range, check_ranges
-from policies.world.model import FloatArray, IntArray
+from policies.world.model import DEFAULT_WORLD, FloatArray, IntArray, World
 from policies.world.scenario import Scenario
 from policies.world.simulator import BatchSimulator
 
@@ -143,8 +143,9 @@ def train(
     *,
     progress: bool = True,
     on_curve: Callable[[CurvePoint], None] | None = None,
+    world: World = DEFAULT_WORLD,
 ) -> QLearningResult:
-    """Train for `steps` environment steps; the same seed gives the same table."""
+    """Train for `steps` environment steps in `world`; the same seed gives the same table."""
     config = config or QLearningConfig()
     if steps < 1:
         raise ValueError(f"steps must be positive, got {steps}")
@@ -152,7 +153,7 @@ def train(
         raise ValueError(f"envs must be positive, got {config.envs}")
     gamma = scenario.gamma if config.gamma is None else config.gamma
     sim_seed, agent_seed = np.random.SeedSequence(seed).generate_state(2)
-    sim = BatchSimulator(scenario, n=config.envs, seed=int(sim_seed))
+    sim = BatchSimulator(scenario, n=config.envs, seed=int(sim_seed), world=world)
     rng = np.random.default_rng(int(agent_seed))
     G, E, A = scenario.G, scenario.E, scenario.A
     n_pairs = G * (E + 1) * A
@@ -162,11 +163,11 @@ def train(
     visits = np.zeros(n_pairs, dtype=np.int64)
 
     n = config.envs
-    n_flying = G * (E + 1)
     # The values of the states that take no decision, by state index (see policies.world.model); only
-    # the depleted (g, 0) and charging CH(g) entries are used.
-    v_rest = np.full(n_flying + G, q_init)
-    v_visits = np.zeros(n_flying + G, dtype=np.int64)
+    # the leaving and away entries are used.
+    n_states = sim.model.n_states
+    v_rest = np.full(n_states, q_init)
+    v_visits = np.zeros(n_states, dtype=np.int64)
 
     # Environment i restarts at the slots t with (t + phase_i) % restart_every == 0, t > 0.
     phase = restart_phases(n, config.restart_every) if config.restart_stagger else np.zeros(n, dtype=np.int64)
@@ -208,7 +209,7 @@ def train(
         bar.update(n)
 
         if done + n >= next_eval or it == iterations - 1:
-            point = CurvePoint(done + n, eps, exact_figures(scenario, greedy_policy(q)))
+            point = CurvePoint(done + n, eps, exact_figures(scenario, greedy_policy(q), world))
             curve.append(point)
             if on_curve is not None:
                 on_curve(point)

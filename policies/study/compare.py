@@ -17,28 +17,28 @@ from policies.exact.solver import solve_average, solve_discounted
 from policies.learn import qlearning
 from policies.learn.d3ql_config import D3QLConfig, Objective
 from policies.study.seed_statistics import Estimate, bootstrap_iqm
-from policies.world.model import IntArray, Model
+from policies.world.model import DEFAULT_WORLD, IntArray, Model, World
 from policies.world.scenario import Scenario
 
-Learner = Callable[[Scenario, int, int], IntArray]
+Learner = Callable[[Scenario, int, int, World], IntArray]
 
 AVERAGE_GAMMA = D3QLConfig().average_gamma
 """Q-learning's average mode uses the same discount near 1 as D3QL's."""
 
 
 def _d3ql(objective: Objective) -> Learner:
-    def learn(scenario: Scenario, steps: int, seed: int) -> IntArray:
+    def learn(scenario: Scenario, steps: int, seed: int, world: World) -> IntArray:
         from policies.learn import d3ql  # torch is imported only when a network is trained
 
-        return d3ql.train(scenario, steps, seed, D3QLConfig(objective=objective)).actions
+        return d3ql.train(scenario, steps, seed, D3QLConfig(objective=objective), world=world).actions
 
     return learn
 
 
 def _qlearning(gamma: float | None) -> Learner:
-    def learn(scenario: Scenario, steps: int, seed: int) -> IntArray:
+    def learn(scenario: Scenario, steps: int, seed: int, world: World) -> IntArray:
         config = qlearning.QLearningConfig(gamma=gamma)
-        return qlearning.train(scenario, steps, seed, config, progress=False).policy
+        return qlearning.train(scenario, steps, seed, config, progress=False, world=world).policy
 
     return learn
 
@@ -60,9 +60,9 @@ class Optima:
     """The optimal discounted value at the start state, with the scenario's γ."""
 
     @classmethod
-    def of(cls, scenario: Scenario) -> Optima:
-        model = Model(scenario)
-        value = exact_figures(scenario, solve_discounted(model).policy).value_start
+    def of(cls, scenario: Scenario, world: World = DEFAULT_WORLD) -> Optima:
+        model = Model(scenario, world)
+        value = exact_figures(scenario, solve_discounted(model).policy, world).value_start
         return cls(solve_average(model).gain, value)
 
 
@@ -98,17 +98,18 @@ def summarize(agent: str, seeds: Sequence[int], figures: Sequence[Figures], opti
 
 
 def compare(scenario: Scenario, agents: Sequence[str], seeds: Sequence[int], steps: int,
-            on_run: Callable[[str, int, Figures], None] | None = None) -> tuple[Optima, list[AgentSummary]]:
-    """Run every agent from every seed for `steps` environment steps; summarize each agent."""
+            on_run: Callable[[str, int, Figures], None] | None = None,
+            world: World = DEFAULT_WORLD) -> tuple[Optima, list[AgentSummary]]:
+    """Run every agent from every seed for `steps` environment steps in `world`; summarize each agent."""
     unknown = [a for a in agents if a not in AGENTS]
     if unknown:
         raise ValueError(f"unknown agent(s) {', '.join(unknown)}; known: {', '.join(AGENTS)}")
-    optima = Optima.of(scenario)
+    optima = Optima.of(scenario, world)
     out = []
     for agent in agents:
         figures = []
         for seed in seeds:
-            f = exact_figures(scenario, AGENTS[agent](scenario, steps, seed))
+            f = exact_figures(scenario, AGENTS[agent](scenario, steps, seed, world), world)
             figures.append(f)
             if on_run is not None:
                 on_run(agent, seed, f)

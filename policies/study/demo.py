@@ -18,6 +18,7 @@ from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import Figures, exact_figures, model_of
 from policies.exact.solver import solve_average, solve_discounted
 from policies.learn.qlearning import QLearningConfig, train
+from policies.world.model import PAPER
 from policies.world.scenario import ScenarioError, load
 
 
@@ -47,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"demo: error: {exc}", file=sys.stderr)
         return 2
-    model = model_of(scenario)
+    model = model_of(scenario, PAPER)
     print(
         f"scenario {scenario.name}: {scenario.N} cells × {scenario.L} locations, {scenario.A} speeds, "
         f"battery {scenario.E} units, mean charging time z = {scenario.z:g} slots, γ = {scenario.gamma:g} "
@@ -64,15 +65,16 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"discounted in {t_disc:.3f} s ({disc.iterations} iterations)")
 
     rows = [
-        ("exact optimum, average reward", exact_figures(scenario, avg.policy)),
-        (f"exact optimum, discounted γ={disc.gamma:g}", exact_figures(scenario, disc.policy)),
+        ("exact optimum, average reward", exact_figures(scenario, avg.policy, PAPER)),
+        (f"exact optimum, discounted γ={disc.gamma:g}", exact_figures(scenario, disc.policy, PAPER)),
     ]
     rows += [(f"fixed speed {level} ({scenario.uav.speeds_mps[level]:g} m/s)",
-              exact_figures(scenario, fixed_speed(scenario, level))) for level in range(scenario.A)]
+              exact_figures(scenario, fixed_speed(scenario, level), PAPER)) for level in range(scenario.A)]
 
     config = QLearningConfig()
-    q = train(scenario, args.qlearning_steps, args.seed, config, progress=not args.no_progress)
-    rows.append((f"Q-learning, {q.steps:,} steps, seed {args.seed}", exact_figures(scenario, q.policy)))
+    q = train(scenario, args.qlearning_steps, args.seed, config, progress=not args.no_progress, world=PAPER)
+    rows.append((f"Q-learning, {q.steps:,} steps, seed {args.seed}",
+                 exact_figures(scenario, q.policy, PAPER)))
     print(f"Q-learning: {q.steps} steps in {q.seconds:.1f} s ({q.steps / q.seconds:,.0f} steps/s, "
           f"{q.updates / q.seconds:,.0f} updates/s), lr {config.lr} {config.lr_schedule}, "
           f"ε {config.epsilon_start}→{config.epsilon_end}, {config.envs} UAVs at once")

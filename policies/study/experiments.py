@@ -34,7 +34,7 @@ from policies.learn import d3ql, qlearning
 from policies.study.claims import claims, gain_at
 from policies.study.compare import AVERAGE_GAMMA
 from policies.study.seed_statistics import iqm
-from policies.world.model import IntArray, Model
+from policies.world.model import PAPER, IntArray, Model
 from policies.world.scenario import Scenario, resolve
 
 Z_VALUES = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
@@ -63,20 +63,21 @@ def train_learner(name: str, scenario: Scenario, steps: int, seed: int, every: i
         curve: list[tuple[int, float]] = []
 
         def record(progress: d3ql.Progress) -> None:
-            curve.append((progress.steps, exact_figures(scenario, progress.actions).gain))
+            curve.append((progress.steps, exact_figures(scenario, progress.actions, PAPER).gain))
 
         config = d3ql.D3QLConfig(objective=objective)
-        result = d3ql.train(scenario, steps, seed, config, report_every=every, on_progress=record)
+        result = d3ql.train(scenario, steps, seed, config, report_every=every, on_progress=record,
+                            world=PAPER)
         return Run(result.actions, curve)
     gamma = AVERAGE_GAMMA if name.endswith("average") else None
     q_config = qlearning.QLearningConfig(gamma=gamma, eval_every=every)
-    q = qlearning.train(scenario, steps, seed, q_config, progress=False)
+    q = qlearning.train(scenario, steps, seed, q_config, progress=False, world=PAPER)
     return Run(q.policy, [(p.steps, p.figures.gain) for p in q.curve])
 
 
 def battery_flight(scenario: Scenario, actions: IntArray) -> list[dict[str, int]]:
     """The slots of the first battery from (0, E) under `actions`, until the energy runs out."""
-    model = Model(scenario)
+    model = Model(scenario, PAPER)
     g, e = 0, scenario.E
     slots: list[dict[str, int]] = []
     while e > 0:
@@ -98,18 +99,18 @@ def run(out_dir: Path, scenario: Scenario, *, seeds: Sequence[int] = (0, 1, 2), 
     flight_policy: IntArray | None = None
     for z in z_values:
         world = scenario.with_charging_time(z)
-        model = Model(world)
+        model = Model(world, PAPER)
         row: dict[str, Any] = {
-            "optimum_average": exact_figures(world, solve_average(model).policy).to_dict(),
-            "optimum_discounted": exact_figures(world, solve_discounted(model).policy).to_dict(),
+            "optimum_average": exact_figures(world, solve_average(model).policy, PAPER).to_dict(),
+            "optimum_discounted": exact_figures(world, solve_discounted(model).policy, PAPER).to_dict(),
         }
         for level in range(world.A):
-            row[f"fixed{level}"] = exact_figures(world, fixed_speed(world, level)).to_dict()
+            row[f"fixed{level}"] = exact_figures(world, fixed_speed(world, level), PAPER).to_dict()
         for name in LEARNERS:
             figures: list[Figures] = []
             for seed in seeds:
                 r = train_learner(name, world, steps, seed, curve_every)
-                figures.append(exact_figures(world, r.actions))
+                figures.append(exact_figures(world, r.actions, PAPER))
                 if z == curve_z:
                     curves[name].append(r.curve)
                     if name == "d3ql-average" and flight_policy is None:

@@ -1,10 +1,11 @@
 """A Gymnasium environment around the model, for other RL libraries (registered as `FastOrSlow-v0`).
 
-One step is one slot. The observation is the agent's view `(c, l, e)` of SPEC.md, with
-`e = −1` while charging; the action is a speed level. The task is continuing: nothing ever
+One step is one slot, in the flight world unless `world="paper"`. The observation is the agent's
+view `(c, l, e)` of SPEC.md, with `e = −1` while away; the action is a speed level. The task is
+continuing: nothing ever
 terminates, and an episode is truncated after `max_episode_slots` slots.
 
-In the slots that take no decision (the depleted slot spent leaving the route, and charging)
+In the slots that take no decision (the slot spent leaving the route, and the time away)
 the action is ignored and `info["deciding"]` is False. The long-run reward per step is then
 exactly the gain of SPEC.md. `info` also carries the packets and energy of the slot, and the
 tabular state index (`policies.world.model`).
@@ -18,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from policies.world.model import CHARGING_ENERGY, IntArray
+from policies.world.model import CHARGING_ENERGY, DEFAULT_WORLD, IntArray, World
 from policies.world.scenario import Scenario, load
 from policies.world.simulator import BatchSimulator
 
@@ -30,7 +31,8 @@ class FastOrSlowEnv(gym.Env[IntArray, np.int64]):
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (Gymnasium's class attribute)
 
-    def __init__(self, scenario: Scenario | str = "paper", max_episode_slots: int = 10_000) -> None:
+    def __init__(self, scenario: Scenario | str = "paper", max_episode_slots: int = 10_000,
+                 world: World = DEFAULT_WORLD) -> None:
         self.scenario = load(scenario) if isinstance(scenario, str) else scenario
         if max_episode_slots < 1:
             raise ValueError(f"max_episode_slots must be positive, got {max_episode_slots}")
@@ -42,7 +44,8 @@ class FastOrSlowEnv(gym.Env[IntArray, np.int64]):
             dtype=np.int64,
         )
         self.action_space = spaces.Discrete(sc.A)
-        self._sim = BatchSimulator(sc, n=1, seed=None)
+        self.world = world
+        self._sim = BatchSimulator(sc, n=1, seed=None, world=world)
         self._slots = 0
 
     def _observation(self) -> IntArray:

@@ -48,10 +48,16 @@ class Route:
         return self.cells * self.cell_length_m
 
 
+DEFAULT_RADIO_RANGE_M = 3.0
+
+
 @dataclass(frozen=True)
 class IoT:
     p: tuple[float, ...]
     nodes_per_cell: tuple[int, ...]
+    radio_range_m: float = DEFAULT_RADIO_RANGE_M
+    """How far from the route (m) the UAV hears the nodes of the cell it is over: a slot whose start
+    finds it farther off (or on the ground) delivers nothing. The mock draws by it."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,37 @@ class Flight:
 
 
 @dataclass(frozen=True)
+class Vehicle:
+    """The vehicle's limits and the station's procedure, as the flight world uses them (optional
+    `[vehicle]` table; the defaults are the mock's PX4 parameters, named beside each field)."""
+
+    acceleration_mps2: float = 5.0
+    """Horizontal acceleration limit (PX4 MPC_ACC_HOR as the mock sets it)."""
+    vertical_acceleration_mps2: float = 3.0
+    """Vertical acceleration limit (PX4 MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX)."""
+    climb_mps: float = 3.0
+    """Climb speed limit (PX4 MPC_Z_VEL_MAX_UP)."""
+    descent_mps: float = 1.5
+    """Descent speed limit (PX4 MPC_Z_VEL_MAX_DN as the mock sets it)."""
+    land_speed_mps: float = 0.7
+    """Descent speed of PX4's LAND near the ground (MPC_LAND_SPEED)."""
+    takeoff_speed_mps: float = 1.5
+    """Climb speed of PX4's TAKEOFF (MPC_TKO_SPEED)."""
+    transit_speed_mps: float = 0.0
+    """Top horizontal speed flying to and from the station; 0: the fastest speed level."""
+    handover_m: float = 2.0
+    """Height at which PX4's LAND takes over on the way down, and the companion takes the climb
+    over from PX4's TAKEOFF on the way up."""
+    disarm_s: float = 2.0
+    """Landed → disarmed (PX4 COM_DISARM_LAND): the station docks a disarmed vehicle."""
+    rearm_s: float = 1.0
+    """Battery swapped → takeoff under way: HOLD, arm and takeoff commands."""
+    slack_s: float = 1.0
+    """Margin on each leg of the time away, so that a slot count the model states is one the
+    vehicle keeps (the companion waits out what is left)."""
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     route: Route
@@ -99,6 +136,7 @@ class Scenario:
     charging: Charging
     learning: Learning
     flight: Flight
+    vehicle: Vehicle = field(default_factory=Vehicle)
     source: str = field(default="<memory>", compare=False)
 
     # The paper's symbols, so that model code reads like the paper.
@@ -131,6 +169,11 @@ class Scenario:
         return self.learning.gamma
 
     @property
+    def transit_speed_mps(self) -> float:
+        """Top horizontal speed to and from the station (the fastest level unless stated)."""
+        return self.vehicle.transit_speed_mps or max(self.uav.speeds_mps)
+
+    @property
     def advance(self) -> tuple[int, ...]:
         """k_a: locations advanced per slot at each speed level."""
         return tuple(
@@ -144,6 +187,13 @@ class Scenario:
         """The scenario as TOML-shaped plain data (what artifacts record)."""
         d = asdict(self)
         d.pop("source")
+        # Optional keys at their defaults are left out: a file that states a default and one that
+        # omits it are the same world (and the fingerprints of older artifacts stay valid).
+        vehicle = {k: v for k, v in d.pop("vehicle").items() if v != getattr(Vehicle(), k)}
+        if vehicle:
+            d["vehicle"] = vehicle
+        if d["iot"]["radio_range_m"] == DEFAULT_RADIO_RANGE_M:
+            del d["iot"]["radio_range_m"]
         d["flight"]["route_ned"] = [list(p) for p in self.flight.route_ned]
         d["flight"]["station_ned"] = list(self.flight.station_ned)
         for table in ("iot", "uav"):
@@ -175,7 +225,11 @@ _REQUIRED: dict[str, dict[str, type | tuple[type, ...]]] = {
     "charging": {"mean_slots": (int, float)},
     "learning": {"gamma": (int, float)},
 }
+_OPTIONAL: dict[str, dict[str, type | tuple[type, ...]]] = {
+    "iot": {"radio_range_m": (int, float)},
+}
 _FLIGHT_KEYS = {"altitude_m", "route_ned", "station_ned", "battery_reserve"}
+_VEHICLE_KEYS = tuple(Vehicle.__dataclass_fields__)
 _TYPE_WORDS = {int: "an integer", float: "a number", list: "a list", str: "a string", dict: "a table"}
 
 
@@ -221,7 +275,7 @@ class _Checker:
 
 def _tables(ck: _Checker, data: dict[str, Any]) -> tuple[str, dict[str, dict[str, Any]]]:
     """The name and the required tables, each key present with its type, no key unknown."""
-    allowed_top = {"name", "flight", *_REQUIRED}
+    allowed_top = {"name", "flight", "vehicle", *_REQUIRED}
     for key in data:
         if key not in allowed_top:
             raise ck.fail(key, f"unknown key (expected one of {', '.join(sorted(allowed_top))})")
@@ -235,9 +289,13 @@ def _tables(ck: _Checker, data: dict[str, Any]) -> tuple[str, dict[str, dict[str
         if table not in data:
             raise ck.fail(f"[{table}]", "missing required table")
         raw = ck.typed(f"[{table}]", data[table], dict)
+        optional = _OPTIONAL.get(table, {})
         for key in raw:
-            if key not in keys:
-                raise ck.fail(f"{table}.{key}", f"unknown key (expected one of {', '.join(keys)})")
+            if key not in keys and key not in optional:
+                known = ", ".join([*keys, *optional])
+                raise ck.fail(f"{table}.{key}", f"unknown key (expected one of {known})")
+            if key in optional:
+                ck.typed(f"{table}.{key}", raw[key], optional[key])
         for key, kind in keys.items():
             if key not in raw:
                 raise ck.fail(f"{table}.{key}", "missing required key")
@@ -279,7 +337,9 @@ def _iot(ck: _Checker, io: dict[str, Any], N: int) -> IoT:
             raise ck.fail(f"iot.nodes_per_cell[{i}]", f"expected a count >= 0, got {k}")
         ck.at_most(f"iot.nodes_per_cell[{i}]", k, limits.MAX_NODES_PER_CELL, " nodes")
     ck.at_most("iot.nodes_per_cell", sum(nodes), limits.MAX_NODES, " nodes in all")
-    return IoT(tuple(float(x) for x in p), tuple(int(k) for k in nodes))
+    radio_range = io.get("radio_range_m", DEFAULT_RADIO_RANGE_M)
+    ck.positive("iot.radio_range_m", radio_range)
+    return IoT(tuple(float(x) for x in p), tuple(int(k) for k in nodes), float(radio_range))
 
 
 def _uav(ck: _Checker, u: dict[str, Any], route: Route) -> UAV:
@@ -336,6 +396,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
         raise ck.fail("learning.gamma", f"expected a discount in [0, 1), got {gamma!r}")
 
     flight = _flight(ck, data.get("flight"), route)
+    vehicle = _vehicle(ck, data.get("vehicle"), flight)
     return Scenario(
         name=name,
         route=route,
@@ -345,6 +406,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
         charging=Charging(float(z)),
         learning=Learning(float(gamma)),
         flight=flight,
+        vehicle=vehicle,
         source=source,
     )
 
@@ -395,6 +457,28 @@ def _flight(ck: _Checker, raw: Any, route: Route) -> Flight:
     if not 0.0 <= reserve < 1.0:
         raise ck.fail("flight.battery_reserve", f"expected a fraction in [0, 1), got {reserve!r}")
     return Flight(float(altitude), tuple(corners), (float(station[0]), float(station[1])), float(reserve))
+
+
+def _vehicle(ck: _Checker, raw: Any, flight: Flight) -> Vehicle:
+    if raw is None:
+        raw = {}
+    ck.typed("[vehicle]", raw, dict)
+    values: dict[str, float] = {}
+    for key, value in raw.items():
+        if key not in _VEHICLE_KEYS:
+            raise ck.fail(f"vehicle.{key}", f"unknown key (expected one of {', '.join(_VEHICLE_KEYS)})")
+        ck.typed(f"vehicle.{key}", value, (int, float))
+        if key in ("transit_speed_mps", "slack_s", "rearm_s", "disarm_s"):
+            if not (math.isfinite(value) and value >= 0):
+                raise ck.fail(f"vehicle.{key}", f"expected a value >= 0, got {value!r}")
+        else:
+            ck.positive(f"vehicle.{key}", value)
+        values[key] = float(value)
+    vehicle = Vehicle(**values)
+    if vehicle.handover_m >= flight.altitude_m:
+        raise ck.fail("vehicle.handover_m",
+                      f"{vehicle.handover_m:g} m must be below the route's altitude {flight.altitude_m:g} m")
+    return vehicle
 
 
 def load(path: str | Path) -> Scenario:

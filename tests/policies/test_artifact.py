@@ -10,6 +10,7 @@ import pytest
 from policies.artifacts.artifact import FORMAT, ArtifactError, read_artifact, sha256_of, write_artifact
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import exact_figures
+from policies.world.model import PAPER
 
 
 def write(path, scenario, **kw):
@@ -21,7 +22,7 @@ def write(path, scenario, **kw):
         "seed": None,
     }
     args.update(kw)
-    return write_artifact(path, scenario, fixed_speed(scenario, 1), **args)
+    return write_artifact(path, scenario, fixed_speed(scenario, 1), **args, world=PAPER)
 
 
 def test_round_trip_with_weights(tmp_path, tiny):
@@ -38,7 +39,7 @@ def test_round_trip_with_weights(tmp_path, tiny):
     assert m["scenario_fingerprint"] == tiny.fingerprint()
     assert (m["algorithm"], m["objective"], m["steps"], m["seed"]) == ("d3ql", "average", 100, 7)
     assert m["hyperparameters"] == {"level": 1}
-    assert m["figures"] == exact_figures(tiny, fixed_speed(tiny, 1)).to_dict()
+    assert m["figures"] == exact_figures(tiny, fixed_speed(tiny, 1), PAPER).to_dict()
     assert art.scenario == tiny
 
 
@@ -121,8 +122,7 @@ def test_refuses_to_write_a_bad_policy(tmp_path, tiny):
             objective="average",
             hyperparameters={},
             steps=None,
-            seed=None,
-        )
+            seed=None, world=PAPER)
     with pytest.raises(ArtifactError, match="objective 'fast'"):
         write(tmp_path / "b", tiny, objective="fast")
 
@@ -132,12 +132,13 @@ def test_pretrained_paths_and_every_shipped_artifact_reads_against_its_scenario(
     from policies.world.scenario import load
 
     assert pretrained.path("paper").name == "paper-d3ql-average"
+    assert pretrained.path("paper", world="paper").name == "paper-d3ql-average-paper-world"
     assert pretrained.path("tiny", "qlearning", "discounted").name == "tiny-qlearning-discounted"
     for name in pretrained.available():
         art = read_artifact(pretrained.PRETRAINED_DIR / name)
         assert art.scenario is not None
         scenario = load(art.scenario.name)
-        assert name == f"{scenario.name}-{art.algorithm}-{art.objective}"
+        assert name == pretrained.path(scenario.name, art.algorithm, art.objective, art.world).name
         read_artifact(pretrained.PRETRAINED_DIR / name, scenario)
 
 

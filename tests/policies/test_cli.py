@@ -15,10 +15,14 @@ from policies.cli import main
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import exact_figures, model_of
 from policies.exact.solver import solve_average
+from policies.world.model import PAPER
 from policies.world.scenario import SHIPPED_DIR
 
 
-def run_json(capsys, *argv):
+def run_json(capsys, *argv, world="paper"):
+    """Run a command in `world` (these tests hold the paper's world to its figures)."""
+    if argv[0] in ("solve", "evaluate", "train", "compare"):
+        argv = (*argv, "--world", world)
     assert main(list(argv)) == 0
     return json.loads(capsys.readouterr().out)
 
@@ -26,7 +30,7 @@ def run_json(capsys, *argv):
 def test_solve_average_prints_the_optimums_exact_figures(capsys, paper):
     out = run_json(capsys, "solve", "paper", "--objective", "average", "--json")
     assert set(out) >= {"gain", "throughput", "energy_per_slot", "value_start", "seconds"}
-    assert out["gain"] == pytest.approx(solve_average(model_of(paper)).gain, rel=1e-12)
+    assert out["gain"] == pytest.approx(solve_average(model_of(paper, PAPER)).gain, rel=1e-12)
     assert out["gain"] > 15.5493
 
 
@@ -36,7 +40,7 @@ def test_solve_discounted_writes_an_artifact(tmp_path, capsys, paper):
     read = read_artifact(art, paper)
     assert read.manifest["algorithm"] == "exact-discounted"
     assert read.manifest["objective"] == "discounted"
-    figures = exact_figures(paper, read.actions)
+    figures = exact_figures(paper, read.actions, PAPER)
     assert out["value_start"] == pytest.approx(figures.value_start)
     assert out["gain"] == pytest.approx(figures.gain)
 
@@ -69,7 +73,7 @@ def test_evaluate_an_artifact_with_another_charging_time(tmp_path, capsys, paper
     run_json(capsys, "solve", "paper", "--objective", "average", "--out", str(art), "--json")
     out = run_json(capsys, "evaluate", str(art), "--scenario", "paper", "--charging-time", "20", "--json")
     policy = read_artifact(art).actions
-    assert out["gain"] == pytest.approx(exact_figures(paper.with_charging_time(20), policy).gain)
+    assert out["gain"] == pytest.approx(exact_figures(paper.with_charging_time(20), policy, PAPER).gain)
 
 
 def test_train_qlearning_then_export_a_table(tmp_path, capsys, tiny):
@@ -96,7 +100,7 @@ def test_train_qlearning_then_export_a_table(tmp_path, capsys, tiny):
     assert read.manifest["seed"] == 1
     assert read.manifest["hyperparameters"]["envs"] == 32
     assert read.manifest["hyperparameters"]["gamma"] == 0.9
-    assert out["gain"] == pytest.approx(exact_figures(tiny, read.actions).gain)
+    assert out["gain"] == pytest.approx(exact_figures(tiny, read.actions, PAPER).gain)
 
     table = tmp_path / "table.json"
     assert main(["export", str(art), "--format", "table", "--out", str(table)]) == 0
@@ -194,13 +198,15 @@ def test_usage_errors_exit_2(capsys):
 
 def test_python_dash_m_policies_runs_without_a_traceback(bad_scenario, tiny):
     ok = subprocess.run(
-        [sys.executable, "-m", "policies", "evaluate", "--fixed", "0", "--scenario", "tiny", "--json"],
+        [sys.executable, "-m", "policies", "evaluate", "--fixed", "0", "--scenario", "tiny",
+         "--world", "paper", "--json"],
         capture_output=True,
         text=True,
         check=False,
     )
     assert ok.returncode == 0, ok.stderr
-    assert json.loads(ok.stdout)["gain"] == pytest.approx(exact_figures(tiny, fixed_speed(tiny, 0)).gain)
+    gain = exact_figures(tiny, fixed_speed(tiny, 0), PAPER).gain
+    assert json.loads(ok.stdout)["gain"] == pytest.approx(gain)
     bad = subprocess.run(
         [sys.executable, "-m", "policies", "solve", str(bad_scenario), "--objective", "discounted"],
         capture_output=True,

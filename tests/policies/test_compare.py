@@ -28,7 +28,7 @@ def test_bootstrap_interval_brackets_the_iqm_and_is_reproducible():
 
 def test_compare_command_reports_every_agent(capsys):
     code = main(["compare", "--scenario", "tiny", "--agents", "d3ql", "qlearning", "--seeds", "2",
-                 "--steps", "1000", "--json"])
+                 "--steps", "1000", "--world", "paper", "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     assert [a["agent"] for a in out["agents"]] == ["d3ql", "qlearning"]

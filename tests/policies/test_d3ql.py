@@ -9,7 +9,7 @@ import torch
 from policies.exact.evaluation import exact_figures
 from policies.exact.solver import solve_average, solve_discounted
 from policies.learn import d3ql
-from policies.world.model import Model
+from policies.world.model import PAPER, Model
 
 
 def test_dueling_head_subtracts_the_mean_advantage():
@@ -60,28 +60,29 @@ def test_pooled_away_periods_replace_only_the_away_transitions():
 
 def test_same_seed_same_network(tiny):
     config = d3ql.D3QLConfig(learning_starts=200)
-    first = d3ql.train(tiny, 1_000, seed=3, config=config)
-    second = d3ql.train(tiny, 1_000, seed=3, config=config)
-    other = d3ql.train(tiny, 1_000, seed=4, config=config)
+    first = d3ql.train(tiny, 1_000, seed=3, config=config, world=PAPER)
+    second = d3ql.train(tiny, 1_000, seed=3, config=config, world=PAPER)
+    other = d3ql.train(tiny, 1_000, seed=4, config=config, world=PAPER)
     assert first.weights.keys() == second.weights.keys()
     assert all(np.array_equal(first.weights[k], second.weights[k]) for k in first.weights)
     assert not all(np.array_equal(first.weights[k], other.weights[k]) for k in first.weights)
 
 
 def test_weights_rebuild_the_same_greedy_policy(tiny):
-    result = d3ql.train(tiny, 1_000, seed=0, config=d3ql.D3QLConfig(learning_starts=200))
+    result = d3ql.train(tiny, 1_000, seed=0, config=d3ql.D3QLConfig(learning_starts=200), world=PAPER)
     network = d3ql.network_from_weights(result.weights, tiny.A)
     assert np.array_equal(d3ql.greedy_actions(network, tiny), result.actions)
 
 
 def test_steps_are_counted_per_environment_slot(tiny):
-    result = d3ql.train(tiny, 1_001, seed=0, config=d3ql.D3QLConfig(n_envs=8, learning_starts=200))
+    config = d3ql.D3QLConfig(n_envs=8, learning_starts=200)
+    result = d3ql.train(tiny, 1_001, seed=0, config=config, world=PAPER)
     assert result.steps == 1_008  # whole iterations of 8 environments
 
 
 def flight_mismatches(scenario, policy, optimal, q, min_gap):
     """States of the policy's flight from (0, E) where it differs from `optimal` by more than min_gap."""
-    model = Model(scenario)
+    model = Model(scenario, PAPER)
     g, e, out, seen = 0, scenario.E, [], set()
     while (g, e) not in seen:
         seen.add((g, e))
@@ -96,17 +97,18 @@ def flight_mismatches(scenario, policy, optimal, q, min_gap):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_short_run_on_tiny_reaches_the_discounted_optimum(tiny, seed):
-    model = Model(tiny)
+    model = Model(tiny, PAPER)
     best = solve_discounted(model)
     q = model.flying_reward[:, None, :] + tiny.gamma * best.values[model.flying_next]
     # Eight environments (one gradient step per 8 slots): tiny's few states want more updates per
     # slot than the default 16 give in a run this short.
-    result = d3ql.train(tiny, 20_000, seed, d3ql.D3QLConfig(n_envs=8))
+    result = d3ql.train(tiny, 20_000, seed, d3ql.D3QLConfig(n_envs=8), world=PAPER)
     # 13 of tiny's 96 decision states are near-ties, the two levels within 0.05 (1% of Ω) of each
     # other; the next smallest gap is 0.12. Telling near-ties apart through the packet noise would
     # take far more slots than a test should fly, so they are left out; every other state counts.
     assert flight_mismatches(tiny, result.actions, best.policy, q, min_gap=0.1) == []
-    ratio = exact_figures(tiny, result.actions).value_start / exact_figures(tiny, best.policy).value_start
+    best_value = exact_figures(tiny, best.policy, PAPER).value_start
+    ratio = exact_figures(tiny, result.actions, PAPER).value_start / best_value
     assert ratio > 0.999
 
 
@@ -114,12 +116,12 @@ def test_short_run_on_tiny_reaches_the_discounted_optimum(tiny, seed):
 def test_short_average_run_beats_the_discounted_optimum(tiny):
     # With z = 10 on tiny, the γ = 0.9 optimum leaves 0.6% of the gain on the table.
     world = tiny.with_charging_time(10.0)
-    model = Model(world)
+    model = Model(world, PAPER)
     best = solve_average(model)
-    paper_objective = exact_figures(world, solve_discounted(model).policy).gain
+    paper_objective = exact_figures(world, solve_discounted(model).policy, PAPER).gain
     assert paper_objective < best.gain * 0.995
-    result = d3ql.train(world, 20_000, 0, d3ql.D3QLConfig(objective="average", n_envs=8))
-    assert exact_figures(world, result.actions).gain == pytest.approx(best.gain, rel=1e-9)
+    result = d3ql.train(world, 20_000, 0, d3ql.D3QLConfig(objective="average", n_envs=8), world=PAPER)
+    assert exact_figures(world, result.actions, PAPER).gain == pytest.approx(best.gain, rel=1e-9)
 
 
 def test_unknown_hyperparameter_is_named():

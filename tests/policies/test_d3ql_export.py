@@ -16,15 +16,16 @@ from policies.artifacts.table_policy import TableError, TablePolicy
 from policies.cli import main
 from policies.exact.baselines import fixed_speed
 from policies.learn import d3ql
+from policies.world.model import PAPER
 
 
 @pytest.fixture(scope="module")
 def artifact(tmp_path_factory, tiny):
-    result = d3ql.train(tiny, 2_000, seed=0, config=d3ql.D3QLConfig(learning_starts=200))
+    result = d3ql.train(tiny, 2_000, seed=0, config=d3ql.D3QLConfig(learning_starts=200), world=PAPER)
     out = tmp_path_factory.mktemp("d3ql") / "tiny-d3ql"
     return write_artifact(out, tiny, result.actions, algorithm="d3ql", objective="discounted",
                           hyperparameters=result.config.to_dict(), steps=result.steps, seed=0,
-                          weights=dict(result.weights))
+                          weights=dict(result.weights), world=PAPER)
 
 
 def raw_decision_states(scenario):
@@ -140,6 +141,7 @@ def test_export_refuses_an_artifact_for_another_world(artifact, tmp_path, capsys
 
 def test_network_export_of_a_table_artifact_is_refused(tmp_path, capsys, tiny):
     art = write_artifact(tmp_path / "fixed", tiny, fixed_speed(tiny, 0), algorithm="fixed-speed",
-                         objective="average", hyperparameters={"level": 0}, steps=None, seed=None)
+                         objective="average", hyperparameters={"level": 0}, steps=None, seed=None,
+                         world=PAPER)
     assert export(art, "torchscript", tmp_path / "x.pt") == 2
     assert "has no network weights to export; use --format table" in capsys.readouterr().err

@@ -10,7 +10,7 @@ import pytest
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import discounted_values, exact_figures, monte_carlo
 from policies.exact.policy_check import PolicyError
-from policies.world.model import Model
+from policies.world.model import PAPER, Model
 
 
 def all_policies(model: Model) -> list[np.ndarray]:
@@ -25,7 +25,7 @@ def all_policies(model: Model) -> list[np.ndarray]:
 
 def test_sanity_figures_of_spec(paper):
     # SPEC.md: paper, z = 10, fixed levels 0, 1, 2.
-    gains = [exact_figures(paper, fixed_speed(paper, level)).gain for level in range(3)]
+    gains = [exact_figures(paper, fixed_speed(paper, level), PAPER).gain for level in range(3)]
     assert gains == pytest.approx([15.5493, 14.0392, 12.7317], abs=5e-5)
 
 
@@ -33,7 +33,7 @@ def test_fixed_slowest_by_hand(paper):
     # Level 0: 2 units a slot, so 60 flying slots per battery, 1 location a slot. The return points
     # step by 60 mod 48 = 12: 0, 12, 24, 36, a cycle of 4 batteries = 240 slots = 5 rounds, so every
     # location is flown equally often and a flying slot collects the route's mean packets.
-    f = exact_figures(paper, fixed_speed(paper, 0))
+    f = exact_figures(paper, fixed_speed(paper, 0), PAPER)
     mean_packets = 16 * np.mean([0.1, 0.25, 0.6, 0.15])
     flying_fraction = 60 / (60 + 1 + 10)
     assert f.throughput == pytest.approx(mean_packets * flying_fraction)
@@ -43,7 +43,7 @@ def test_fixed_slowest_by_hand(paper):
 
 def test_discounted_values_match_a_dense_linear_solve(micro, dense):
     dense_chain, _ = dense
-    model = Model(micro())
+    model = Model(micro(), PAPER)
     rng = np.random.default_rng(3)
     for _ in range(20):
         policy = rng.integers(0, model.A, size=(model.G, model.E + 1))
@@ -55,24 +55,24 @@ def test_discounted_values_match_a_dense_linear_solve(micro, dense):
 
 def test_renewal_gain_matches_the_limit_distribution(micro, dense):
     _, dense_gain = dense
-    model = Model(micro())
+    model = Model(micro(), PAPER)
     for policy in all_policies(model)[::37]:
-        f = exact_figures(model.scenario, policy)
+        f = exact_figures(model.scenario, policy, PAPER)
         assert f.gain == pytest.approx(dense_gain(model, policy), abs=1e-9)
 
 
 def test_value_start_is_the_discounted_value_of_the_start_state(paper):
-    model = Model(paper)
+    model = Model(paper, PAPER)
     policy = fixed_speed(paper, 1)
-    f = exact_figures(paper, policy)
+    f = exact_figures(paper, policy, PAPER)
     assert f.value_start == pytest.approx(discounted_values(model, policy, paper.gamma)[model.start_state])
 
 
 @pytest.mark.parametrize("level", [0, 2])
 def test_monte_carlo_interval_covers_the_exact_gain(paper, level):
     policy = fixed_speed(paper, level)
-    exact = exact_figures(paper, policy)
-    mc = monte_carlo(paper, policy, slots=4000, runs=100, seed=11)
+    exact = exact_figures(paper, policy, PAPER)
+    mc = monte_carlo(paper, policy, slots=4000, runs=100, seed=11, world=PAPER)
     assert mc.ci_low <= exact.gain <= mc.ci_high
     assert mc.ci_high - mc.ci_low < 0.2
     assert mc.throughput == pytest.approx(exact.throughput, rel=0.02)
@@ -81,9 +81,9 @@ def test_monte_carlo_interval_covers_the_exact_gain(paper, level):
 
 def test_monte_carlo_is_reproducible_from_its_seed(tiny):
     policy = fixed_speed(tiny, 1)
-    a = monte_carlo(tiny, policy, slots=200, runs=10, seed=5)
-    b = monte_carlo(tiny, policy, slots=200, runs=10, seed=5)
-    c = monte_carlo(tiny, policy, slots=200, runs=10, seed=6)
+    a = monte_carlo(tiny, policy, slots=200, runs=10, seed=5, world=PAPER)
+    b = monte_carlo(tiny, policy, slots=200, runs=10, seed=5, world=PAPER)
+    c = monte_carlo(tiny, policy, slots=200, runs=10, seed=6, world=PAPER)
     assert a == b
     assert a != c
 
@@ -94,9 +94,9 @@ def test_bad_policy_tables_are_refused(tiny):
     bad = fixed_speed(tiny, 0)
     bad[3, 5] = 7
     with pytest.raises(PolicyError, match=r"actions\[3\]\[5\] = 7"):
-        exact_figures(tiny, bad)
+        exact_figures(tiny, bad, PAPER)
     with pytest.raises(PolicyError, match="integer"):
-        exact_figures(tiny, fixed_speed(tiny, 0).astype(float))
+        exact_figures(tiny, fixed_speed(tiny, 0).astype(float), PAPER)
 
 
 def test_fixed_speed_refuses_a_missing_level(tiny):

@@ -10,11 +10,12 @@ from gymnasium.utils.env_checker import check_env
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import exact_figures
 from policies.world.gym_env import ENV_ID, FastOrSlowEnv
+from policies.world.model import PAPER
 
 
 @pytest.mark.parametrize("name", ["tiny", "paper"])
 def test_passes_gymnasiums_environment_checker(name):
-    check_env(FastOrSlowEnv(name), skip_render_check=True)
+    check_env(FastOrSlowEnv(name, world=PAPER), skip_render_check=True)
 
 
 def test_registered_id_makes_the_environment():
@@ -26,7 +27,7 @@ def test_registered_id_makes_the_environment():
 
 def test_same_seed_same_rewards():
     def rewards(seed):
-        env = FastOrSlowEnv("tiny")
+        env = FastOrSlowEnv("tiny", world=PAPER)
         env.reset(seed=seed)
         return [env.step(1)[1] for _ in range(200)]
 
@@ -35,7 +36,7 @@ def test_same_seed_same_rewards():
 
 
 def test_continuing_task_truncated_after_max_slots():
-    env = FastOrSlowEnv("tiny", max_episode_slots=50)
+    env = FastOrSlowEnv("tiny", max_episode_slots=50, world=PAPER)
     env.reset(seed=0)
     for slot in range(1, 51):
         _, _, terminated, truncated, _ = env.step(0)
@@ -44,7 +45,7 @@ def test_continuing_task_truncated_after_max_slots():
 
 
 def test_charging_is_seen_as_minus_one_and_takes_no_decision():
-    env = FastOrSlowEnv("tiny")
+    env = FastOrSlowEnv("tiny", world=PAPER)
     env.reset(seed=0)
     seen = []
     for _ in range(40):
@@ -56,7 +57,7 @@ def test_charging_is_seen_as_minus_one_and_takes_no_decision():
 
 
 def test_average_reward_per_step_is_the_exact_gain(paper):
-    env = FastOrSlowEnv(paper, max_episode_slots=10**9)
+    env = FastOrSlowEnv(paper, max_episode_slots=10**9, world=PAPER)
     policy = fixed_speed(paper, 2)
     obs, _ = env.reset(seed=1)
     total, slots = 0.0, 60_000
@@ -65,11 +66,11 @@ def test_average_reward_per_step_is_the_exact_gain(paper):
         action = policy[cell * paper.L + location, max(e, 0)]
         obs, reward, _, _, _ = env.step(action)
         total += float(reward)
-    assert total / slots == pytest.approx(exact_figures(paper, policy).gain, rel=0.01)
+    assert total / slots == pytest.approx(exact_figures(paper, policy, PAPER).gain, rel=0.01)
 
 
 def test_refuses_an_action_that_is_not_a_speed_level():
-    env = FastOrSlowEnv("tiny")
+    env = FastOrSlowEnv("tiny", world=PAPER)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="not a speed level"):
         env.step(np.int64(5))

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from policies.world.model import CHARGING_ENERGY, Model
+from policies.world.model import CHARGING_ENERGY, PAPER, Model
 
 
 def test_sizes_and_indexing_of_micro(micro):
-    m = Model(micro())  # G = 3 (L = 1), E = 4, A = 2
+    m = Model(micro(), PAPER)  # G = 3 (L = 1), E = 4, A = 2
     assert (m.G, m.E, m.A, m.n_flying, m.n_states) == (3, 4, 2, 15, 18)
     assert m.flying(2, 3) == 13
     assert m.charging(1) == 16
@@ -18,7 +18,7 @@ def test_sizes_and_indexing_of_micro(micro):
 
 
 def test_rewards_by_hand(micro):
-    m = Model(micro())
+    m = Model(micro(), PAPER)
     # Ω + w1·K_c·p_c − w2·m_a with Ω = 3, w1 = 1, w2 = 0.5; K = (4, 6, 2), p = (0.1, 0.7, 0.3).
     want = np.array(
         [
@@ -31,7 +31,7 @@ def test_rewards_by_hand(micro):
 
 
 def test_transitions_by_hand(micro):
-    m = Model(micro())
+    m = Model(micro(), PAPER)
     nxt = m.flying_next
     # (g=0, e=4) slow: one location on, one unit spent → (1, 3) = 8; fast: two on, two spent → (2, 2) = 12.
     assert nxt[0, 4].tolist() == [8, 12]
@@ -45,7 +45,7 @@ def test_transitions_by_hand(micro):
 
 
 def test_tiny_locations_and_observations(tiny):
-    m = Model(tiny)  # 2 cells × 4 locations, E = 12, speeds advance 1 and 2
+    m = Model(tiny, PAPER)  # 2 cells × 4 locations, E = 12, speeds advance 1 and 2
     assert (m.G, m.E, tiny.L, tiny.advance) == (8, 12, 4, (1, 2))
     # (g=3, e=12) fast: g = 5 is cell 1, location 1, with 10 units left.
     s = m.flying_next[3, 12, 1]

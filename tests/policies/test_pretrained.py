@@ -10,32 +10,34 @@ from policies.artifacts.artifact import read_artifact
 from policies.commands.pretrain import SHIPPED
 from policies.exact.solver import solve_average
 from policies.learn import d3ql
-from policies.world.model import Model
+from policies.world.model import FLIGHT, PAPER, Model
 from policies.world.scenario import load
 
 
 @pytest.mark.parametrize("entry", SHIPPED, ids=lambda e: e.name)
 def test_shipped_policy_loads_and_its_network_gives_its_table(entry):
     scenario = load(entry.scenario)
-    artifact = read_artifact(pretrained.path(entry.scenario, "d3ql", entry.objective), scenario)
-    assert (artifact.algorithm, artifact.objective) == ("d3ql", entry.objective)
+    artifact = read_artifact(pretrained.path(entry.scenario, "d3ql", entry.objective, entry.world), scenario)
+    assert (artifact.algorithm, artifact.objective, artifact.world) == ("d3ql", entry.objective, entry.world)
     assert artifact.manifest["steps"] >= entry.steps
     network = d3ql.network_from_weights(artifact.weights, scenario.A)
     assert np.array_equal(d3ql.greedy_actions(network, scenario), artifact.actions)
 
 
-def test_shipped_average_policy_on_paper_is_near_the_optimal_gain():
+@pytest.mark.parametrize("world", [FLIGHT, PAPER])
+def test_shipped_average_policy_on_paper_is_near_the_optimal_gain(world):
     scenario = load("paper")
-    artifact = read_artifact(pretrained.path("paper"), scenario)
-    assert artifact.manifest["figures"]["gain"] >= 0.995 * solve_average(Model(scenario)).gain
+    artifact = read_artifact(pretrained.path("paper", world=world), scenario)
+    assert artifact.world == world
+    assert artifact.manifest["figures"]["gain"] >= 0.995 * solve_average(Model(scenario, world)).gain
 
 
 def test_shipped_tiny_policy_is_remade_bit_for_bit():
     entry = next(e for e in SHIPPED if e.scenario == "tiny" and e.objective == "discounted")
     scenario = load("tiny")
-    artifact = read_artifact(pretrained.path("tiny", "d3ql", "discounted"), scenario)
+    artifact = read_artifact(pretrained.path("tiny", "d3ql", "discounted", PAPER), scenario)
     config = d3ql.D3QLConfig(objective="discounted", n_envs=entry.n_envs)
     assert artifact.manifest["hyperparameters"]["learning_rate"] == config.learning_rate
-    again = d3ql.train(scenario, entry.steps, artifact.manifest["seed"], config)
+    again = d3ql.train(scenario, entry.steps, artifact.manifest["seed"], config, world=PAPER)
     assert np.array_equal(again.actions, artifact.actions)
     assert all(np.array_equal(again.weights[k], artifact.weights[k]) for k in artifact.weights)

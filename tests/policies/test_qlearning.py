@@ -12,7 +12,7 @@ from policies.exact.solver import solve_discounted
 from policies.learn.hyperparameters import field_docs
 from policies.learn.qlearning import QLearningConfig, _update, epsilon_at, restart_phases, train
 from policies.study.generated import six_cell
-from policies.world.model import Model
+from policies.world.model import PAPER, Model
 
 # A per-pair schedule meeting the paper's conditions (Σβ = ∞, Σβ² < ∞): it lets the estimates
 # settle closer than a constant β = 0.1 can, on a world whose actions differ by 0.05 in places.
@@ -20,11 +20,11 @@ CONVERGING = QLearningConfig(lr=0.5, lr_schedule="visits", lr_visits=10.0, envs=
 
 
 def test_reaches_the_discounted_optimum_on_tiny(tiny):
-    model = Model(tiny)
+    model = Model(tiny, PAPER)
     optimum = solve_discounted(model)
-    best = exact_figures(tiny, optimum.policy)
-    result = train(tiny, 2_000_000, seed=0, config=CONVERGING, progress=False)
-    learnt = exact_figures(tiny, result.policy)
+    best = exact_figures(tiny, optimum.policy, PAPER)
+    result = train(tiny, 2_000_000, seed=0, config=CONVERGING, progress=False, world=PAPER)
+    learnt = exact_figures(tiny, result.policy, PAPER)
     assert learnt.value_start == pytest.approx(best.value_start, abs=0.01)  # 59.38
     assert learnt.gain == pytest.approx(best.gain, rel=1e-3)
     # The learnt action values are close to Q* where the greedy policy flies.
@@ -36,9 +36,9 @@ def test_reaches_the_discounted_optimum_on_tiny(tiny):
 
 def test_same_seed_same_table(tiny):
     config = QLearningConfig(envs=32)
-    a = train(tiny, 20_000, seed=3, config=config, progress=False)
-    b = train(tiny, 20_000, seed=3, config=config, progress=False)
-    c = train(tiny, 20_000, seed=4, config=config, progress=False)
+    a = train(tiny, 20_000, seed=3, config=config, progress=False, world=PAPER)
+    b = train(tiny, 20_000, seed=3, config=config, progress=False, world=PAPER)
+    c = train(tiny, 20_000, seed=4, config=config, progress=False, world=PAPER)
     assert np.array_equal(a.q, b.q)
     assert not np.array_equal(a.q, c.q)
 
@@ -51,11 +51,11 @@ def test_paper_defaults_and_a_learning_curve(tiny):
         1.0,
         0.01,
     )
-    result = train(tiny, 50_000, seed=1, config=config, progress=False)
+    result = train(tiny, 50_000, seed=1, config=config, progress=False, world=PAPER)
     assert result.steps >= 50_000
     assert len(result.curve) >= 10
     assert [p.steps for p in result.curve] == sorted(p.steps for p in result.curve)
-    assert result.curve[-1].figures == exact_figures(tiny, result.policy)
+    assert result.curve[-1].figures == exact_figures(tiny, result.policy, PAPER)
 
 
 def test_epsilon_falls_linearly_from_one_to_a_hundredth():
@@ -74,9 +74,9 @@ def test_every_hyperparameter_has_a_one_line_docstring():
 
 def test_gamma_defaults_to_the_scenarios(tiny):
     # With γ = 0 the learnt values are one slot's expected reward; with the scenario's they are larger.
-    myopic = train(tiny, 30_000, seed=0, config=QLearningConfig(gamma=0.0), progress=False)
+    myopic = train(tiny, 30_000, seed=0, config=QLearningConfig(gamma=0.0), progress=False, world=PAPER)
     assert myopic.q[:, 1:].max() < 10.0
-    farsighted = train(tiny, 30_000, seed=0, progress=False)
+    farsighted = train(tiny, 30_000, seed=0, progress=False, world=PAPER)
     assert farsighted.q[:, 1:].max() > 20.0
 
 
@@ -95,13 +95,14 @@ def start_chain_share(scenario, visits):
 
 
 def value_fraction(scenario, policy):
-    best = exact_figures(scenario, solve_discounted(Model(scenario)).policy).value_start
-    return exact_figures(scenario, policy).value_start / best
+    best = exact_figures(scenario, solve_discounted(Model(scenario, PAPER)).policy, PAPER).value_start
+    return exact_figures(scenario, policy, PAPER).value_start / best
 
 
 def test_restarts_fly_the_start_chain_that_the_continuing_task_leaves():
-    with_restarts = train(SIX_CELL, 500_000, seed=0, progress=False)
-    without = train(SIX_CELL, 500_000, seed=0, config=QLearningConfig(restart_every=0), progress=False)
+    with_restarts = train(SIX_CELL, 500_000, seed=0, progress=False, world=PAPER)
+    without = train(SIX_CELL, 500_000, seed=0, config=QLearningConfig(restart_every=0), progress=False,
+                    world=PAPER)
     # Without restarts the start chain gets little more than its 1/60 after the first battery.
     rare = start_chain_share(SIX_CELL, without.visits)
     assert rare < 0.07
@@ -111,7 +112,7 @@ def test_restarts_fly_the_start_chain_that_the_continuing_task_leaves():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_six_cell_reaches_95_percent_of_the_optimal_start_value_in_a_million_steps(seed):
-    result = train(SIX_CELL, 1_000_000, seed=seed, progress=False)
+    result = train(SIX_CELL, 1_000_000, seed=seed, progress=False, world=PAPER)
     assert value_fraction(SIX_CELL, result.policy) >= 0.95  # 0.930 before restarts and q_init
 
 

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from policies.exact.baselines import fixed_speed
-from policies.world.model import Model
+from policies.world.model import PAPER, Model
 from policies.world.simulator import BatchSimulator
 
 
 def test_every_step_follows_the_models_transitions(tiny):
-    model = Model(tiny)
-    sim = BatchSimulator(tiny, n=200, seed=4)
+    model = Model(tiny, PAPER)
+    sim = BatchSimulator(tiny, n=200, seed=4, world=PAPER)
     rng = np.random.default_rng(0)
     for _ in range(300):
         before = sim.state_indices()
@@ -32,8 +32,8 @@ def test_every_step_follows_the_models_transitions(tiny):
 
 
 def test_packets_and_rewards_have_the_models_means(paper):
-    model = Model(paper)
-    sim = BatchSimulator(paper, n=4000, seed=1)
+    model = Model(paper, PAPER)
+    sim = BatchSimulator(paper, n=4000, seed=1, world=PAPER)
     # Spread the batch over the route first, then compare per-slot means to the model's.
     policy = fixed_speed(paper, 1)
     for _ in range(50):
@@ -48,7 +48,7 @@ def test_packets_and_rewards_have_the_models_means(paper):
 
 
 def test_charging_time_is_geometric_with_mean_z(paper):
-    sim = BatchSimulator(paper, n=20_000, seed=2)
+    sim = BatchSimulator(paper, n=20_000, seed=2, world=PAPER)
     sim.e[:] = 0  # every UAV depletes now
     sim.step(np.zeros(sim.n, dtype=np.int64))
     assert sim.is_charging.all()
@@ -72,7 +72,7 @@ def test_same_seed_same_flight(tiny):
     policy = fixed_speed(tiny, 0)
     runs = []
     for seed in (7, 7, 8):
-        sim = BatchSimulator(tiny, n=16, seed=seed)
+        sim = BatchSimulator(tiny, n=16, seed=seed, world=PAPER)
         runs.append(np.array([sim.step_policy(policy).reward for _ in range(100)]))
     assert np.array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])

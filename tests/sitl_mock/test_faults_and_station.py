@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import math
 import subprocess
 import sys
 import time
@@ -137,7 +138,10 @@ def test_station_swaps_the_battery_after_landing(mock_autopilot_factory: Callabl
     swap = mock.events("battery_swapped")
     assert len(swap) == 1 and swap[0]["slots"] >= 1
     disarmed = mock.events("disarmed")[-1]["t"]
-    assert swap[0]["t"] - disarmed == pytest.approx(swap[0]["slots"] * TINY.uav.slot_s, abs=0.3)
+    # Docked during slot j: the swap ends slot j + N (the model's CH(g) is the N slots after docking).
+    slot_s = TINY.uav.slot_s
+    docked_slot = math.floor(disarmed / slot_s)
+    assert swap[0]["t"] == pytest.approx((docked_slot + 1 + swap[0]["slots"]) * slot_s, abs=0.3)
     # One swap per visit: staying on the station swaps nothing more.
     gcs.pump(1.0)
     assert mock.status()["battery_swaps"] == 1
