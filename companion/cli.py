@@ -64,6 +64,8 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="where the scenario's charging station is on earth; the autopilot's home must be "
                         f"within {HOME_TOLERANCE_M:g} m of it (default PX4 SITL's home {PX4_SITL_HOME[0]},"
                         f"{PX4_SITL_HOME[1]})")
+    p.add_argument("--fly-any-world", action="store_true",
+                   help="fly a policy made in another world than the flight world (e.g. the paper's)")
     p.add_argument("--charges", type=integer(1, 1_000_000), metavar="N",
                    help="end on the route after N charges")
     p.add_argument("--slots", type=integer(1, 10**9), metavar="N", help="end after N slots")
@@ -125,7 +127,8 @@ def _fly(args: argparse.Namespace) -> int:
             raise AdaptOptionError("--adapt needs --mqtt: the IoT packets are what it learns p from")
         # Without --policy the learner's first plan (the believed world's optimum) replaces this one
         # before the flight begins.
-        policy = (SpeedPolicy.from_argument(args.policy, scenario) if args.policy is not None
+        policy = (SpeedPolicy.from_argument(args.policy, scenario, args.fly_any_world)
+                  if args.policy is not None
                   else SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario))
         for flag, url in (("--mqtt", args.mqtt), ("--ground-mqtt", args.ground_mqtt)):
             if url is not None:

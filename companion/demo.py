@@ -72,6 +72,8 @@ def add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--policy", metavar="ARTIFACT|fixed:LEVEL",
                    help="policy to fly: an artifact, a table export, or fixed:LEVEL "
                         "(default: the shipped one)")
+    p.add_argument("--fly-any-world", action="store_true",
+                   help="fly a policy made in another world than the flight world (e.g. the paper's)")
     p.add_argument("--uavs", type=int, default=1, metavar="N",
                    help=f"UAVs flying at once, each with its own mock, id, port, seed (max {MAX_UAVS})")
     p.add_argument("--charges", type=integer(1, 1000), default=2, help="battery cycles to fly (default 2)")
@@ -102,7 +104,8 @@ def run_demo(args: argparse.Namespace) -> int:
             # The learner's first plan (the believed world's optimum) replaces it before the flight.
             policy = SpeedPolicy(np.zeros((scenario.G, scenario.E + 1), dtype=np.int64), scenario)
         else:
-            policy = (SpeedPolicy.from_argument(args.policy, scenario) if args.policy is not None
+            policy = (SpeedPolicy.from_argument(args.policy, scenario, args.fly_any_world)
+                      if args.policy is not None
                       else SpeedPolicy.load(shipped_policy(scenario, args.out), scenario))
     except (ValueError, ScenarioError, PolicyLoadError, OutputPathError, BrokerUrlError, OSError,
             AdaptOptionError) as exc:
@@ -137,10 +140,10 @@ def shipped_policy(scenario: Scenario, out: Path) -> Path:
     from policies.world.model import Model
 
     log.warning("flying the exact average-reward optimum instead")
-    solution = solve_average(Model(scenario))
+    solution = solve_average(Model(scenario, "flight"))
     target = out / f"{scenario.name}-exact-average"
     return write_artifact(target, scenario, solution.policy, algorithm="exact-average", objective="average",
-                          hyperparameters={}, steps=None, seed=None)
+                          hyperparameters={}, steps=None, seed=None, world="flight")
 
 
 class MockProcess:

@@ -3,6 +3,12 @@
 `companion.flight.return_to_charge.ReturnToCharge` decides (a pure state machine); this loop shows it
 the vehicle every `RTC_TICK_S`, carries out its instructions through `Manoeuvres` and the steering,
 reports its phases, and records the slots spent away.
+
+It keeps the flight world's slot counts (docs/flight-world.md, `policies.world.flight`): over the
+station it hands over to LAND no earlier than the plan's `land_command_s` after the leaving slot
+began (so that the vehicle docks in the middle of its last out slot), and it resumes the route
+exactly `back_slots` after the slot boundary the swap ended on (hovering at the point left if it is
+early), so that a charge takes `out_slots + N + back_slots` slots as the model says.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ from companion.flight.return_to_charge import Do, Observation, ReturnToCharge, R
 from companion.flight.state_mapping import FlightState, StateMapper, battery_at
 from companion.flight.steering import ToPoint
 from companion.vehicle.interface import Telemetry
+from policies.exact.evaluation import model_of
+from policies.world.flight import flight_away
 from policies.world.route import energy_units
 from policies.world.scenario import Scenario
 
@@ -43,6 +51,9 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
     left_at = RoutePoint(state.global_location, steering.route.location_centre_along_m(state.global_location),
                          centre.north_m, centre.east_m)
     rtc = ReturnToCharge(s, left_at)
+    g = state.global_location
+    world, leg = model_of(s, "flight"), flight_away(s).legs[g]
+    swapped_slot: int | None = None
     offboard = True
     while True:
         t = manoeuvres.latest()
@@ -60,19 +71,26 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
                 await manoeuvres.start_offboard(course)
                 offboard = True
         elif instruction.do is Do.LAND:
+            # Over the station at the handover height (still steered there): land on the plan's time.
+            await clock.sleep_until(k * slot_s + leg.land_command_s)
             await manoeuvres.land()
             offboard = False
         elif instruction.do is Do.TAKE_OFF:
+            # The swap ends on a slot boundary (sitl_mock.station); it is seen within the slot.
+            swapped_slot = math.floor(clock.now() / slot_s + 1e-6)
             await manoeuvres.take_off_again(t)
         elif instruction.do is Do.RESUME:
             break
         await asyncio.sleep(RTC_TICK_S)
     resume = math.ceil(clock.now() / slot_s)
+    if swapped_slot is not None:
+        resume = max(resume, swapped_slot + int(world.back_slots[g]))
     for away in range(k + 1, resume):
         flight_log.record(SlotRecord(away, away * slot_s, "away"))
     flight_log.result.charges += 1
     flight_log.result.away_slots.append(resume - k)
-    mapper.expect_energy(None)
+    # The flight world says what the battery holds on resuming (full, less the flight back).
+    mapper.expect_energy(int(model_of(s, "flight").return_energy[state.global_location]))
     # Hover at the point left until the slot starts.
     steering.steer(centre)
     return resume

@@ -15,16 +15,11 @@ from __future__ import annotations
 import math
 from itertools import pairwise
 
-from companion.flight.return_to_charge import LANDING_HANDOVER_M
 from policies.world.route import battery_fraction_per_unit
 from policies.world.scenario import Scenario
 
 LANDING_RESERVE = 0.15
 """Charge to touch down with: PX4's BAT_LOW_THR default (src/lib/battery/battery_params_common.c)."""
-DESCENT_MPS = 1.5
-"""PX4's MPC_Z_VEL_MAX_DN default: the companion's descent to the handover height goes no faster."""
-LAND_SPEED_MPS = 0.7
-"""PX4's MPC_LAND_SPEED default (LAND below 5 m)."""
 SETTLE_S = 2.0
 """Braking onto the station and PX4's switch to LAND, at hover cost."""
 MARGIN = 1.0
@@ -51,8 +46,9 @@ def fraction_to_get_home(scenario: Scenario, north_m: float, east_m: float, heig
     station_n, station_e = scenario.flight.station_ned
     top = max(scenario.uav.speeds_mps)
     cruise_s = math.hypot(north_m - station_n, east_m - station_e) / top
-    descent_s = max(height_m - LANDING_HANDOVER_M, 0.0) / DESCENT_MPS
-    land_s = min(height_m, LANDING_HANDOVER_M) / LAND_SPEED_MPS
+    vehicle = scenario.vehicle  # the handover, descent and LAND speeds the flight world states
+    descent_s = max(height_m - vehicle.handover_m, 0.0) / vehicle.descent_mps
+    land_s = min(height_m, vehicle.handover_m) / vehicle.land_speed_mps
     hover = units_per_second(scenario, 0.0)
     units = (units_per_second(scenario, top) * cruise_s
              + hover * (max(descent_s - cruise_s, 0.0) + land_s + SETTLE_S))

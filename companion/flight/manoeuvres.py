@@ -14,7 +14,6 @@ import time
 from collections.abc import Callable
 
 from companion.flight.record import Reporting
-from companion.flight.return_to_charge import TAKEOFF_HANDOVER_M
 from companion.flight.safety import Authority
 from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.state_mapping import StateMapper
@@ -135,7 +134,7 @@ class Manoeuvres:
         await self.arm_from_the_ground(t)
         await self.vehicle.takeoff(altitude)
         self.reporting.event("takeoff", {"altitude_m": altitude})
-        handover = min(TAKEOFF_HANDOVER_M, altitude - 1.0)
+        handover = min(self.scenario.vehicle.handover_m, altitude - 1.0)
         await self.wait_for(lambda t: t.in_air and -t.down_m >= handover,
                             timeout_s=self.clock.wall_seconds(TAKEOFF_TIMEOUT_S), what="the takeoff")
 

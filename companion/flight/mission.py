@@ -39,6 +39,7 @@ from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
 from companion.vehicle.anchor import PX4_SITL_HOME
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Telemetry, Vehicle, VehicleError
+from policies.exact.evaluation import model_of
 from policies.world.route import battery_fraction_per_unit
 from policies.world.scenario import Scenario
 
@@ -89,6 +90,8 @@ class Mission:
         """The table flown now: the config's, or the learner's latest (it changes only between slots)."""
         self.learning = learning
         self.scenario = s = config.scenario
+        # The flight world (docs/flight-world.md): which levels the battery affords from each state.
+        self.affordable = model_of(s, "flight").flies
         self.vehicle = vehicle
         self.reporting: Reporting = reporting if reporting is not None else LogReporting()
         self.clock = AutopilotClock(config.speedup)
@@ -193,7 +196,12 @@ class Mission:
                 return "position_jump"
             if faults:
                 self.reporting.event("telemetry_fault", {"slot": k, "faults": list(faults)})
-            if state.energy == 0 or self._must_go_home(at_start, state, reading.faults):
+            level = self.policy.speed_level(state.global_location, state.energy)
+            # Leave when the flight world says the level is not affordable (its reserve by location,
+            # docs/flight-world.md), or when the battery as read would not get home with PX4's LOW
+            # threshold unused (companion.flight.home_reserve: a guard beside the model's reserve).
+            if (not self._affords(state.global_location, state.energy, level)
+                    or self._must_go_home(at_start, state, reading.faults)):
                 if self.learning is not None:
                     self.learning.charge_began(k)
                 k = await fly_charge(k, state, faults, self.manoeuvres, self.flight_log, self.mapper)
@@ -201,7 +209,6 @@ class Mission:
                     break
                 self._pre_roll(k)
                 continue
-            level = self.policy.speed_level(state.global_location, state.energy)
             self._fly_slot(k, state, level, TelemetryFault.OFF_ROUTE in reading.faults)
             record(SlotRecord(k, k * slot_s, "route", state.global_location, state.cell, state.location,
                               state.energy, level, round(state.along_m, 3), round(state.cross_m, 3), faults))
@@ -209,6 +216,9 @@ class Mission:
             k += 1
         self.result.end_slot = k
         return "done"
+
+    def _affords(self, g: int, e: int, level: int) -> bool:
+        return bool(self.affordable[g, min(max(e, 0), self.scenario.E), level])
 
     def _slot_boundary(self, k: int) -> None:
         """Between slots: the only moment the table may change."""
@@ -250,7 +260,9 @@ class Mission:
         # Where the model says this slot ends, and what the policy will decide there.
         next_g = (state.global_location + s.advance[level]) % s.G
         next_e = state.energy - s.uav.energy_cost[level]
-        next_speed = s.uav.speeds_mps[self.policy.speed_level(next_g, next_e)] if next_e > 0 else 0.0
+        next_level = self.policy.speed_level(next_g, next_e) if next_e > 0 else 0
+        flies_next = next_e > 0 and self._affords(next_g, next_e, next_level)
+        next_speed = s.uav.speeds_mps[next_level] if flies_next else 0.0
         self._steer_slot(k, state, speed=s.uav.speeds_mps[level], next_speed=next_speed)
 
     def _steer_slot(self, k: int, state: FlightState, *, speed: float, next_speed: float) -> None:

@@ -18,12 +18,10 @@ ARRIVE_RADIUS_M = 1.0
 SETTLED_SPEED_MPS = 1.0
 """... and the speed below which the UAV counts as stopped there."""
 ALTITUDE_TOLERANCE_M = 1.0
-LANDING_HANDOVER_M = 2.0
-"""Flying to the station the UAV descends to this height on the way, then PX4's LAND takes the last
-metres (PX4 lands at 0.7 m/s below 5 m: descending during the transit saves most of the landing)."""
-TAKEOFF_HANDOVER_M = 2.0
-"""Taking off, the companion takes the climb over (in OFFBOARD, at the climb limit, already flying to
-the route) once this high: PX4's takeoff climbs at 1.5 m/s, and hovering costs energy."""
+# The handover height is the scenario's `vehicle.handover_m` (docs/flight-world.md): flying to the
+# station the UAV descends to it on the way, then PX4's LAND takes the last metres (PX4 lands at
+# MPC_LAND_SPEED below 5 m: descending during the transit saves most of the landing); taking off,
+# the companion takes the climb over from PX4's TAKEOFF (MPC_TKO_SPEED) once that high.
 
 
 class Phase(Enum):
@@ -86,6 +84,7 @@ class ReturnToCharge:
     def __init__(self, scenario: Scenario, left_at: RoutePoint) -> None:
         self.station = scenario.flight.station_ned
         self.altitude_m = scenario.flight.altitude_m
+        self.handover_m = scenario.vehicle.handover_m
         self.left_at = left_at
         self.phase = Phase.TO_STATION
         self.events: list[RtcEvent] = [
@@ -103,11 +102,11 @@ class ReturnToCharge:
     def step(self, obs: Observation) -> Instruction:
         station_n, station_e = self.station
         if self.phase is Phase.TO_STATION:
-            low = -obs.down_m <= LANDING_HANDOVER_M + ALTITUDE_TOLERANCE_M / 2
+            low = -obs.down_m <= self.handover_m + ALTITUDE_TOLERANCE_M / 2
             if low and self._arrived(obs, station_n, station_e):
                 self._enter(Phase.LANDING)
                 return Instruction(Do.LAND)
-            return Instruction(Do.FLY_TO, station_n, station_e, LANDING_HANDOVER_M)
+            return Instruction(Do.FLY_TO, station_n, station_e, self.handover_m)
         if self.phase is Phase.LANDING:
             if not obs.in_air:
                 self._enter(Phase.CHARGING)
@@ -118,7 +117,7 @@ class ReturnToCharge:
                 return Instruction(Do.TAKE_OFF)
             return Instruction(Do.WAIT)
         if self.phase is Phase.TAKING_OFF:
-            if obs.in_air and -obs.down_m >= min(TAKEOFF_HANDOVER_M, self.altitude_m - ALTITUDE_TOLERANCE_M):
+            if obs.in_air and -obs.down_m >= min(self.handover_m, self.altitude_m - ALTITUDE_TOLERANCE_M):
                 self._enter(Phase.TO_ROUTE, g=self.left_at.global_location)
                 return Instruction(Do.FLY_TO, self.left_at.north_m, self.left_at.east_m)
             return Instruction(Do.WAIT)

@@ -2,8 +2,9 @@
 
 Loaded from a policy artifact directory or from a table export (`policies export ART --format table
 --out FILE.json`), both read by `TablePolicy.load`; either is refused when it was made for another
-scenario, with a message saying what differs. `fixed:LEVEL` is the baseline that flies speed level
-LEVEL everywhere (an A/B against a learned policy).
+scenario, with a message saying what differs, and when it was made in another world than the flight
+world (docs/flight-world.md; `any_world` flies it anyway). `fixed:LEVEL` is the baseline that flies
+speed level LEVEL everywhere (an A/B against a learned policy).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from policies.exact.baselines import fixed_speed
 from policies.world.scenario import Scenario
 
 FIXED_PREFIX = "fixed:"
+FLOWN_WORLD = "flight"
+"""The world a vehicle flies; a table made in another is refused unless asked for."""
 
 
 class PolicyLoadError(ValueError):
@@ -57,7 +60,7 @@ class SpeedPolicy:
         return cls(fixed_speed(scenario, level), scenario, f"{FIXED_PREFIX}{level}")
 
     @classmethod
-    def from_argument(cls, text: str, scenario: Scenario) -> SpeedPolicy:
+    def from_argument(cls, text: str, scenario: Scenario, any_world: bool = False) -> SpeedPolicy:
         """`--policy`: `fixed:LEVEL`, a policy artifact directory or a table export."""
         if text.startswith(FIXED_PREFIX):
             level = text[len(FIXED_PREFIX):]
@@ -65,11 +68,16 @@ class SpeedPolicy:
                 raise PolicyLoadError(f"{text}: expected fixed:LEVEL with LEVEL a speed level "
                                       f"0..{scenario.A - 1}")
             return cls.fixed(scenario, int(level))
-        return cls.load(text, scenario)
+        return cls.load(text, scenario, any_world)
 
     @classmethod
-    def load(cls, path: str | Path, scenario: Scenario) -> SpeedPolicy:
+    def load(cls, path: str | Path, scenario: Scenario, any_world: bool = False) -> SpeedPolicy:
         try:
-            return cls(TablePolicy.load(path, scenario), scenario)
+            table = TablePolicy.load(path, scenario)
         except TableError as exc:
             raise PolicyLoadError(str(exc)) from None
+        if table.world != FLOWN_WORLD and not any_world:
+            raise PolicyLoadError(
+                f"{path}: made in the {table.world} world, but scenario {scenario.name} is flown in the "
+                f"{FLOWN_WORLD} world (pass --fly-any-world to fly it anyway)")
+        return cls(table, scenario)

@@ -22,6 +22,7 @@ from companion.flight.speed_policy import SpeedPolicy
 from companion.report.cycles import battery_cycles, flight_span
 from policies.exact.evaluation import exact_figures
 from policies.study.renewal_reward import renewal_reward_gain
+from policies.world.model import FLIGHT, PAPER
 from policies.world.scenario import Scenario
 
 
@@ -85,7 +86,7 @@ def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
                       and first <= r.slot < end)
     away_mean = statistics.fmean(result.away_slots) if result.away_slots else None
     z_flown = max(away_mean - 1.0, 1.0) if away_mean is not None else None
-    as_flown = (exact_figures(scenario.with_charging_time(z_flown), policy.actions).gain
+    as_flown = (exact_figures(scenario.with_charging_time(z_flown), policy.actions, PAPER).gain
                 if z_flown is not None else None)
     stream = result.stream
     quarantined = packets.quarantined_count() if packets is not None else 0
@@ -100,8 +101,8 @@ def summarize(scenario: Scenario, policy: SpeedPolicy, result: FlightResult,
         packets_unstored=unstored,
         realized_gain=reward / slots if slots else 0.0,
         realized_gain_ci95=estimate.ci95,
-        expected_gain=exact_figures(scenario, policy.actions).gain,
-        expected_gain_paper=exact_figures(scenario, policy.actions).gain,
+        expected_gain=exact_figures(scenario, policy.actions, FLIGHT).gain,
+        expected_gain_paper=exact_figures(scenario, policy.actions, PAPER).gain,
         away_slots_mean=away_mean,
         z_as_flown=z_flown,
         expected_gain_as_flown=as_flown,

@@ -43,13 +43,13 @@ SHIPPED = (
     Pretrained("paper", "discounted", 50_000),
     Pretrained("paper", "average", 50_000, PAPER),
     Pretrained("paper", "discounted", 50_000, PAPER),
+    Pretrained("tiny", "average", 20_000, n_envs=8),
+    Pretrained("tiny", "discounted", 20_000, n_envs=8),
     Pretrained("tiny", "average", 20_000, PAPER, n_envs=8),
     Pretrained("tiny", "discounted", 20_000, PAPER, n_envs=8),
 )
 """What `policies/pretrained/` holds: the paper's budget (5·10^4 steps) on `paper`, in the flight world
-(what the companion flies) and in the paper's (what `policies experiments` reproduces). Tiny's flight
-world has no room to fly (its 12 units barely cover the trip to the station), so it ships paper-world
-policies only."""
+(what the companion flies) and in the paper's (what `policies experiments` reproduces); tiny likewise."""
 
 
 def register(subparsers: Subparsers) -> None:

@@ -50,7 +50,7 @@ def test_realized_gain_counts_every_slot_away_as_zero_and_z_as_flown_is_away_min
     assert summary.away_slots_mean == 3.0 and summary.z_as_flown == 2.0
     assert summary.expected_gain == pytest.approx(exact_figures(TINY, policy.actions).gain)
     assert summary.expected_gain_as_flown == pytest.approx(
-        exact_figures(TINY.with_charging_time(2.0), policy.actions).gain)
+        exact_figures(TINY.with_charging_time(2.0), policy.actions, "paper").gain)
     assert summary.setpoint_hz == 25.0 and summary.setpoint_max_gap_ms == 45.0
 
 

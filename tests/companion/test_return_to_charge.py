@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 from companion.flight.return_to_charge import Do, Observation, Phase, ReturnToCharge, RoutePoint
-from policies.world.scenario import load
+from policies.world.scenario import from_dict, load
 
-TINY = load("tiny")  # station at (5, 5), altitude 10 m
+
+def _handover_2m():
+    d = load("tiny").to_dict()
+    d["vehicle"]["handover_m"] = 2.0  # PX4-like default (tiny's own vehicle hands over at 1 m)
+    return from_dict(d, source="tiny, handover 2 m")
+
+
+TINY = _handover_2m()  # station at (5, 5), altitude 10 m, LAND and TAKEOFF handed over at 2 m
 LEFT = RoutePoint(global_location=3, along_m=17.5, north_m=10.0, east_m=7.5)
 
 

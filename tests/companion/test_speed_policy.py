@@ -72,3 +72,12 @@ def test_a_bad_fixed_level_is_refused_naming_it(text: str, message: str) -> None
 
 def test_anything_else_is_a_policy_file(artifact: Path) -> None:
     assert SpeedPolicy.from_argument(str(artifact), TINY).speed_level(3, 5) == 0
+
+
+def test_a_policy_made_in_the_paper_world_is_refused_unless_asked(tmp_path):
+    art = write_artifact(tmp_path / "paper-world", TINY, fixed_speed(TINY, 1), algorithm="fixed-speed",
+                         objective="average", hyperparameters={}, steps=None, seed=None, world="paper")
+    with pytest.raises(PolicyLoadError, match=r"made in the paper world, but scenario tiny is flown in the "
+                                              r"flight world \(pass --fly-any-world"):
+        SpeedPolicy.load(art, TINY)
+    assert SpeedPolicy.load(art, TINY, any_world=True).speed_level(0, 5) == 1

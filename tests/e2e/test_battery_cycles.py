@@ -15,6 +15,8 @@ from mqtt_broker import MosquittoBroker
 from mqtt_listener import MqttListener
 
 from companion.ports import free_port
+from policies.artifacts.artifact import read_artifact
+from policies.world.model import Model
 from policies.world.route import RouteGeometry, global_location
 from policies.world.scenario import load
 
@@ -49,7 +51,8 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     seen = companion.slots()
     truth = by_slot(mock.truth("slot"), load("tiny").uav.slot_s)
     route = [r for r in seen if r["kind"] == "route"]
-    assert len(route) >= 6
+    # Tiny's flight world affords 2–3 route slots per battery (the rest is the trip to the station).
+    assert len(route) >= 4
     # Every slot the companion decided in: the mock flew it at the same place and energy.
     for record in route:
         flown = truth[record["slot"]]
@@ -57,13 +60,18 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
             flown["g"], flown["cell"], flown["location"], flown["energy_units"]), (record, flown)
         assert flown["mode"] == "OFFBOARD" and flown["over_route"]
 
-    # Each charge: left at g with energy 0, came back to g, full again.
+    # Each charge: left at g when the policy's level there was not affordable in the flight world
+    # (docs/flight-world.md), with the energy the mock's battery held; came back to g, full again.
     depleted = [i for i, r in enumerate(seen) if r["kind"] == "depleted"]
     assert len(depleted) == 2
     tiny = load("tiny")
+    world = Model(tiny, "flight")
+    actions = read_artifact(tiny_policy).actions
     for i in depleted:
         left = seen[i]
-        assert truth[left["slot"]]["energy_units"] == 0
+        g, e = left["global_location"], left["energy"]
+        assert truth[left["slot"]]["energy_units"] == e
+        assert e >= world.reserve[g] and not world.flies[g, e, actions[g, e]]
         if i == depleted[-1]:
             # The flight ended on coming back: over the centre of the location it left, at altitude.
             centre = RouteGeometry.of(tiny).location_centre(left["global_location"])
@@ -97,7 +105,9 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     assert phases == one + one
     modes = [(e["from"], e["to"]) for e in ground.on("event") if e["kind"] == "mode"]
     assert modes.count(("offboard", "land")) == 2  # one landing per charge
-    assert modes.count(("takeoff", "offboard")) == 3  # after the first takeoff and after each swap
+    # OFFBOARD after the first takeoff and after each swap (tiny's TAKEOFF to its 1 m handover is too
+    # short for a heartbeat to show it: the mode seen before may be TAKEOFF, HOLD or LAND).
+    assert [to for _, to in modes].count("offboard") == 3
     assert [s["state"] for s in ground.on("status")][-1] == "offline"
 
 def test_taking_over_a_vehicle_already_flying(

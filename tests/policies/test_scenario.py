@@ -144,5 +144,7 @@ def test_a_missing_file_is_named():
 def test_the_shipped_files_are_valid_toml_with_exactly_the_spec_keys():
     for name in shipped():
         data = tomllib.loads((SHIPPED_DIR / f"{name}.toml").read_text())
-        assert set(data) <= {"name", "route", "iot", "uav", "reward", "charging", "learning", "flight"}
+        # SPEC's keys, and the flight world's optional [vehicle] (docs/flight-world.md).
+        spec = {"name", "route", "iot", "uav", "reward", "charging", "learning", "flight"}
+        assert set(data) <= spec | {"vehicle"}
         assert data["name"] == name
