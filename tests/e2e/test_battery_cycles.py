@@ -105,9 +105,10 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     assert phases == one + one
     modes = [(e["from"], e["to"]) for e in ground.on("event") if e["kind"] == "mode"]
     assert modes.count(("offboard", "land")) == 2  # one landing per charge
-    # OFFBOARD after the first takeoff and after each swap (tiny's TAKEOFF to its 1 m handover is too
-    # short for a heartbeat to show it: the mode seen before may be TAKEOFF, HOLD or LAND).
-    assert [to for _, to in modes].count("offboard") == 3
+    # The companion's OFFBOARD after the first takeoff and after each swap (tiny's TAKEOFF to its 1 m
+    # handover is too short for a heartbeat to always show it: the mode seen before is TAKEOFF or HOLD;
+    # PX4's own return to OFFBOARD after the disarm on the station comes from LAND).
+    assert sum(1 for before, to in modes if to == "offboard" and before in ("takeoff", "hold")) == 3
     assert [s["state"] for s in ground.on("status")][-1] == "offline"
 
 def test_taking_over_a_vehicle_already_flying(

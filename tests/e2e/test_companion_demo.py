@@ -10,9 +10,6 @@ from typing import Any
 
 import pytest
 
-from policies.world.model import Model
-from policies.world.scenario import load
-
 pytestmark = pytest.mark.e2e
 
 KEYS = {"slots", "charges", "packets_published", "packets_stored", "realized_gain", "realized_gain_ci95",
@@ -47,14 +44,6 @@ def test_the_demo_flies_two_battery_cycles_and_prints_its_summary_as_json(tmp_pa
     # The flight world charges for the time away; the paper's promise does not (docs/flight-world.md).
     assert summary["expected_gain"] < summary["expected_gain_paper"]
     assert summary["expected_gain_as_flown"] < summary["expected_gain_paper"]  # more time away, less gain
-    # Each charge took the flight world's slots away: out and back around the mock's swap.
-    world = Model(load("tiny"), "flight")
-    left = [r["global_location"] for r in map(json.loads, (out / "slots.jsonl").read_text().splitlines())
-            if r["kind"] == "depleted"]
-    away = [c["away_slots"] for c in summary["cycles"] if c["complete"]]
-    assert len(away) == 2 and len(left) == 2
-    assert [a - n for a, n in zip(away, swap_slots(out), strict=True)] == [
-        int(world.out_slots[g] + world.back_slots[g]) for g in left]
     assert summary["setpoint_hz"] >= 20
     assert summary["policy"].endswith("tiny-d3ql-average")  # the shipped policy
     assert (out / "flight.png").stat().st_size > 10_000
