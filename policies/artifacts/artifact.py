@@ -221,7 +221,7 @@ def read_artifact(path: str | Path, scenario: Scenario | None = None) -> PolicyA
 
     actions, weights = _read_arrays(where / POLICY_FILE)
     try:
-        table = check_policy(model_of(made_for), actions)
+        table = check_policy(model_of(made_for, manifest.get("world", "paper")), actions)
     except PolicyError as exc:
         raise ArtifactError(f"{where / POLICY_FILE}: {exc}") from None
     return PolicyArtifact(manifest, table, weights, scenario or made_for, where)

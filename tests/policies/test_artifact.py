@@ -150,9 +150,9 @@ def test_writing_and_reading_build_the_model_once(tmp_path, tiny, monkeypatch):
     built = []
     original = Model.__init__
 
-    def counting(self, scenario):
+    def counting(self, scenario, world="flight"):
         built.append(scenario)
-        original(self, scenario)
+        original(self, scenario, world)
 
     model_of.cache_clear()
     monkeypatch.setattr(Model, "__init__", counting)

@@ -143,9 +143,9 @@ def test_restarts_are_made_at_decisions_after_the_transition_closed(tiny, monkey
     stored: list[tuple[np.ndarray, np.ndarray]] = []
     original_add = d3ql.ReplayBuffer.add
 
-    def add(self, inputs, actions, rewards, discounts, spans, away, next_inputs):
+    def add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, pool=None):
         stored.append((inputs.copy(), next_inputs.copy(), np.asarray(away).copy()))
-        original_add(self, inputs, actions, rewards, discounts, spans, away, next_inputs)
+        original_add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, pool)
 
     monkeypatch.setattr(BatchSimulator, "reset", reset)
     monkeypatch.setattr(d3ql.ReplayBuffer, "add", add)
