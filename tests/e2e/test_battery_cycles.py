@@ -118,7 +118,10 @@ def test_taking_over_a_vehicle_already_flying(
     first_port, second_port = free_port(), free_port()
     first = companion_factory(first_port, tiny_policy, extra=["--slots", "2"])
     links = [f"udpout://127.0.0.1:{first_port}", f"udpout://127.0.0.1:{second_port}"]
-    mock = mock_autopilot_factory(connect=links, scenario="tiny", speedup=SPEEDUP, seed=7)
+    # Real time: hovering drains tiny's 12 units at one a world second, and a companion's start
+    # (MAVSDK, health, home) takes wall seconds on a loaded machine; at speedup 5 the second one
+    # found the battery drained below what 3 route slots and the reserve need before it got going.
+    mock = mock_autopilot_factory(connect=links, scenario="tiny", speedup=1.0, seed=7)
     assert first.wait(timeout=30) == 0
     assert mock.status()["mode"] == "HOLD"  # left flying, in the autopilot's hands
     arms = len(mock.events("armed"))
