@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import signal
 import sqlite3
 import subprocess
 import sys
@@ -136,13 +137,21 @@ async def test_no_packet_lost_when_the_broker_restarts_mid_stream(
 
 
 COLLECTOR_SCRIPT = """
-import asyncio, sys
+import asyncio, os, signal, sys
 from companion.iot.broker import Backoff
 from companion.iot.collector import IotCollector
 from companion.iot.packet_store import PacketStore
 
+class DiesAfterItsFirstCommit(PacketStore):
+    # SIGKILL at a state, not at a time: a batch committed, none of its acks sent, the rest to come.
+    def store(self, received, rules=None):
+        outcome = super().store(received, rules)
+        os.kill(os.getpid(), signal.SIGKILL)
+        return outcome
+
 async def main() -> None:
-    store = PacketStore(sys.argv[2])
+    dies = sys.argv[3:] == ["--die-after-first-commit"]
+    store = (DiesAfterItsFirstCommit if dies else PacketStore)(sys.argv[2])
     collector = IotCollector(store, sys.argv[1], client_id="t-crash", backoff=Backoff(0.05, 0.2))
     collector.start()
     if await collector.wait_subscribed(10):
@@ -166,6 +175,11 @@ class CollectorProcess:
         assert self.child.stdout is not None
         line = await asyncio.wait_for(asyncio.to_thread(self.child.stdout.readline), 20)
         assert line.strip() == "subscribed"
+
+    async def run_until_its_first_commit(self) -> int:
+        """A collector that SIGKILLs itself right after its first commit; its exit status."""
+        child = subprocess.Popen([*self.command, "--die-after-first-commit"])  # noqa: ASYNC220
+        return await asyncio.wait_for(asyncio.to_thread(child.wait), 30)
 
     def kill(self) -> None:
         if self.child is not None:
@@ -213,10 +227,10 @@ async def test_no_packet_lost_when_the_collector_is_killed_while_a_backlog_pours
     messages = traffic(900)  # under mosquitto's default max_queued_messages (1000)
     await publish_all(mosquitto.port, messages)
     try:
-        await collector.start()
-        assert await wait_for(lambda: collector.stored() >= 1, 15)
-        collector.kill()
-        assert collector.stored() < 900  # killed with part of the backlog still to store
+        # Killed with a batch committed but not acked, and the rest of the backlog still to store
+        # (killed at a poll instead, a starved test could find all 900 stored by then).
+        assert await collector.run_until_its_first_commit() == -signal.SIGKILL
+        assert 1 <= collector.stored() < 900
         await collector.start()
         assert await wait_for(lambda: collector.stored() == 900, 20), collector.stored()
     finally:
