@@ -281,9 +281,11 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
             port = free_port("udp")
             mock = MockProcess(world, port, iot_mqtt, args.speedup, args.seed + i, uav_out, key_file)
             stack.callback(mock.stop)
-            services = MqttServices(iot_mqtt, uav_id=f"uav{i + 1}", store=store, ground_mqtt=ground_mqtt,
+            # One UAV is `demo`, as it always was (its topics: fastorslow/uav/demo/…); a fleet is uav1…uavN.
+            uav_id = "demo" if args.uavs == 1 else f"uav{i + 1}"
+            services = MqttServices(iot_mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt,
                                     rules=rules)
-            uavs.append(Uav(f"uav{i + 1}", uav_out, port, mock, await stack.enter_async_context(services)))
+            uavs.append(Uav(uav_id, uav_out, port, mock, await stack.enter_async_context(services)))
         missions: list[Mission] = []
         stopped: list[str] = []
 

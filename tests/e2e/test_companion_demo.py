@@ -70,7 +70,7 @@ def test_the_demo_flies_two_battery_cycles_and_prints_its_summary_as_json(tmp_pa
     assert fixed["packets_stored"] == fixed["packets_published"] > 0
     # The ground station stored every packet.
     assert summary["ground_packets"] == summary["packets_stored"]
-    assert summary["uavs"]["uav1"]["packets_stored"] == summary["packets_stored"]
+    assert summary["uavs"]["demo"]["packets_stored"] == summary["packets_stored"]
 
 
 def test_the_demo_flies_a_fleet_into_one_ground_station(tmp_path: Path) -> None:
