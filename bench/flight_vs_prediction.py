@@ -221,7 +221,7 @@ def main() -> None:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
-                                         "flights": [{"scenario": f.scenario, "policy": f.policy, **f.summary}
+                                         "flights": [{**f.summary, "scenario": f.scenario, "policy": f.policy}
                                                      for f in flights],
                                          "optimum_beats_fixed": verdicts}, indent=1))
 
