@@ -1,10 +1,11 @@
 """`companion demo`: mock autopilots, brokers, companions and a ground station, flying a few battery cycles.
 
 Each UAV is a mock (a subprocess, through its own command line: `python -m sitl_mock`) and a companion
-(here, in this process) with an id (`uav1`, `uav2`, …), a MAVLink port and a seed of its own, started
-a couple of seconds after the one before so that they fly the route out of phase. The ground station
-is `ground serve` (a subprocess, through its command line: the companion never imports `ground`) on
-its embedded defaults (SQLite in the output directory), printing its dashboard's URL while they fly.
+(here, in this process) with an id (`demo` alone; `uav1`, `uav2`, … in a fleet), a MAVLink port and
+a seed of its own, started a couple of seconds after the one before so that they fly the route out
+of phase. The ground station is `ground serve` (a subprocess, through its command line: the
+companion never imports `ground`) on its embedded defaults (SQLite in the output directory),
+printing its dashboard's URL while they fly.
 
 Brokers: the companions report and forward to a ground broker, `--mqtt` or a mosquitto of the demo's
 own (`companion.iot.local_broker`; the in-process amqtt broker when mosquitto is not installed). Each

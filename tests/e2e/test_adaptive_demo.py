@@ -24,7 +24,7 @@ def test_adaptive_demo_learns_the_true_rates_and_calibrate_reproduces_them(
     prior = tmp_path / "prior.toml"
     prior.write_text(to_toml(rotated_rates(load("tiny"))))  # believes p = (0.6, 0.05); truth (0.05, 0.6)
     out = tmp_path / "demo"
-    listener = MqttListener(mosquitto.url, "fastorslow/uav/uav1/event")  # the demo's one UAV
+    listener = MqttListener(mosquitto.url, "fastorslow/uav/demo/event")  # the demo's one UAV is `demo`
     try:
         done = subprocess.run(
             [sys.executable, "-m", "companion", "demo", "--scenario", str(prior), "--world", "tiny",
