@@ -22,6 +22,7 @@ from companion.run import fly
 from companion.vehicle.anchor import HOME_TOLERANCE_M, PX4_SITL_HOME
 from companion.vehicle.connection_url import ConnectionUrlError, check_connection_url
 from companion.vehicle.mavsdk_vehicle import PX4_SYSTEM_ID
+from companion.vehicle.pymavlink_vehicle import load_signing_key
 from mqtt_link import FleetKey, FleetKeyError
 from policies.commands.options import integer, number
 from policies.io import OutputPathError, check_writable_file, dumps_finite
@@ -55,6 +56,9 @@ def _add_fly(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--iot-key-file", type=Path, metavar="FILE",
                    help="fleet key: refuse every packet without its node's authenticator "
                         "(docs/mqtt-security.md)")
+    p.add_argument("--mavlink-key-file", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing key (one line of 64 hex digits): fly over a signed pymavlink link "
+                        "instead of MAVSDK, for an autopilot with MAV_SIGN_CFG set (docs/mavlink-signing.md)")
     p.add_argument("--uav-id", default="uav1", help="name under fastorslow/uav/ (default uav1)")
     p.add_argument("--take-over", action="store_true", help="take over a vehicle already flying")
     p.add_argument("--system-id", type=int, default=PX4_SYSTEM_ID, metavar="N",
@@ -143,6 +147,7 @@ def _fly(args: argparse.Namespace) -> int:
         station = _lat_lon(args.station)
         _check_uav_id(args.uav_id)
         key = FleetKey.load(args.iot_key_file) if args.iot_key_file is not None else None
+        mavlink_key = load_signing_key(args.mavlink_key_file) if args.mavlink_key_file is not None else None
         if args.slot_log is not None:
             check_writable_file(args.slot_log)
         if args.mqtt is not None:
@@ -160,7 +165,7 @@ def _fly(args: argparse.Namespace) -> int:
                           station_lat_lon=station, system_id=args.system_id)
     summary = asyncio.run(fly(config, args.connect, mqtt=args.mqtt, uav_id=args.uav_id, store=args.store,
                               keep_collecting=args.keep_collecting, ground_mqtt=args.ground_mqtt,
-                              adapt=adapt, iot_key=key))
+                              adapt=adapt, iot_key=key, mavlink_key=mavlink_key))
     print(table(summary))
     if args.json:
         print(dumps_finite(summary.to_dict()), flush=True)

@@ -17,8 +17,9 @@ from companion.iot.packet_check import PacketRules
 from companion.report.summary import FlightSummary, flight_plan, summarize
 from companion.services import MqttServices
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import VehicleError
+from companion.vehicle.interface import Vehicle, VehicleError
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
+from companion.vehicle.pymavlink_vehicle import PymavlinkVehicle
 from mqtt_link import FleetKey
 
 log = logging.getLogger(__name__)
@@ -33,13 +34,14 @@ def current_slot(clock: AutopilotClock, slot_s: float) -> int | None:
 async def fly(
     config: FlightConfig, connect: str, *, mqtt: str | None, uav_id: str, store: Path,
     keep_collecting: bool = False, ground_mqtt: str | None = None, adapt: AdaptConfig | None = None,
-    iot_key: FleetKey | None = None,
+    iot_key: FleetKey | None = None, mavlink_key: bytes | None = None,
 ) -> FlightSummary:
     """One flight, from connecting to handing back; MQTT beside it when a broker is given. Packets are
-    checked against the scenario (and, with `iot_key`, their nodes' authenticators) before they count."""
+    checked against the scenario (and, with `iot_key`, their nodes' authenticators) before they count.
+    With `mavlink_key` the link is MAVLink 2 signed (`PymavlinkVehicle`), else MAVSDK's."""
     rules = PacketRules.of(config.scenario, iot_key)
     async with MqttServices(mqtt, uav_id=uav_id, store=store, ground_mqtt=ground_mqtt, rules=rules) as iot:
-        mission = await fly_mission(config, connect, iot, adapt)
+        mission = await fly_mission(config, connect, iot, adapt, mavlink_key=mavlink_key)
         if keep_collecting and iot.collector is not None and not mission.result.outcome.startswith("stopped"):
             stop = asyncio.Event()
             on_stop_signals(lambda _name: stop.set())
@@ -63,12 +65,14 @@ def learning_for(config: FlightConfig, adapt: AdaptConfig, iot: MqttServices) ->
 
 
 async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, adapt: AdaptConfig | None = None,
-                      *, register: Callable[[Mission], None] | None = None) -> Mission:
+                      *, register: Callable[[Mission], None] | None = None,
+                      mavlink_key: bytes | None = None) -> Mission:
     """Connect, fly, hand back; the mission (its result, its clock) is returned whatever the outcome.
 
     SIGINT and SIGTERM stop it, unless the caller `register`s it instead (a caller flying several
     missions at once, which stops them all on a signal itself)."""
-    vehicle = MavsdkVehicle(config.system_id)
+    vehicle: Vehicle = (MavsdkVehicle(config.system_id) if mavlink_key is None
+                        else PymavlinkVehicle(mavlink_key, config.system_id))
     learning = learning_for(config, adapt, iot) if adapt is not None else None
     mission = Mission(config, vehicle, iot.reporter, iot.collector, learning)
     if iot.collector is not None:
