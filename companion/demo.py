@@ -147,6 +147,16 @@ def shipped_policy(scenario: Scenario, out: Path) -> Path:
                           hyperparameters={}, steps=None, seed=None, world="flight")
 
 
+def offboard_loss_s(speedup: float) -> float:
+    """COM_OF_LOSS_T for a mock running `speedup` times the clock: PX4's 1 s, in wall time.
+
+    The mock counts the timeout in world time, so at speedup 10 PX4's default would give the
+    companion's setpoint stream 0.1 s of wall time, which a loaded computer can miss without any
+    fault of the companion's; a real vehicle flying in real time gives it 1 s.
+    """
+    return min(60.0, max(1.0, speedup))
+
+
 class MockProcess:
     """The mock autopilot, started through its command line; `stop()` returns its summary."""
 
@@ -156,7 +166,8 @@ class MockProcess:
         self.stderr_path = out / "mock.stderr"
         self.args = [sys.executable, "-m", "sitl_mock", "--scenario", scenario.source,
                      "--speedup", str(speedup), "--seed", str(seed),
-                     "--connect", f"udpout://127.0.0.1:{port}", "--mqtt", mqtt, "--log", str(self.truth)]
+                     "--connect", f"udpout://127.0.0.1:{port}", "--mqtt", mqtt, "--log", str(self.truth),
+                     "--param", f"COM_OF_LOSS_T={offboard_loss_s(speedup)}"]
         if iot_key_file is not None:
             self.args += ["--iot-key-file", str(iot_key_file)]
         self.process: subprocess.Popen[str] | None = None

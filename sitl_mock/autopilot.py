@@ -90,6 +90,8 @@ class MockConfig:
     """The fleet key the IoT nodes sign their packets with (None: unsigned packets)."""
     mavlink_key: bytes | None = None
     """The MAVLink 2 signing key (None: unsigned links, as PX4 with MAV_SIGN_CFG 0)."""
+    params: tuple[tuple[str, float], ...] = ()
+    """Parameters set at boot, after the scenario's (as `param set` in a PX4 SITL startup script)."""
 
 
 class Autopilot:
@@ -118,7 +120,7 @@ class Autopilot:
         stated = {"MPC_ACC_HOR": vehicle.acceleration_mps2, "MPC_Z_VEL_MAX_UP": vehicle.climb_mps,
                   "MPC_Z_VEL_MAX_DN": vehicle.descent_mps, "MPC_LAND_SPEED": vehicle.land_speed_mps,
                   "MPC_TKO_SPEED": vehicle.takeoff_speed_mps, "COM_DISARM_LAND": vehicle.disarm_s}
-        for name, value in stated.items():
+        for name, value in (*stated.items(), *config.params):
             self.params.set(name, value)
         self.over_route_m = sc.iot.radio_range_m if config.over_route_m is None else config.over_route_m
         self.battery = Battery(sc, config.battery_capacity_mah)

@@ -20,6 +20,7 @@ from sitl_mock.autopilot import Autopilot, MockConfig, StartupError
 from sitl_mock.faults import FaultError, parse_schedule_entry
 from sitl_mock.flight import Px4Behaviour
 from sitl_mock.link import LinkAddress, load_signing_key
+from sitl_mock.params import px4_parameters
 
 EXIT_USAGE = 2
 
@@ -99,8 +100,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="an RC transmitter is connected (absent: offboard loss falls back to NAV_RCL_ACT)")
     p.add_argument("--bat1-capacity", type=float, metavar="MAH",
                    help="BAT1_CAPACITY as configured (default: the true 5000 mAh; -1: unknown, as PX4 ships)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a PX4 parameter at boot, e.g. COM_OF_LOSS_T=5 (repeatable)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return p
+
+
+def _boot_params(entries: list[str]) -> tuple[tuple[str, float], ...]:
+    """`--param NAME=VALUE` entries, checked against the mock's parameter table."""
+    known = px4_parameters(5000.0, 12.0)
+    params = []
+    for entry in entries:
+        name, sep, text = entry.partition("=")
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not sep or name not in known or not math.isfinite(value):
+            raise ValueError(f"--param {entry!r}: expected NAME=VALUE with a known PX4 parameter name "
+                             "and a finite number")
+        params.append((name, value))
+    return tuple(params)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
                             local_origin=args.local_origin,
                             behaviour=Px4Behaviour(mode_after_disarm=args.mode_after_disarm == "px4",
                                                    rc=args.rc == "present"),
-                            iot_key=key, mavlink_key=mavlink_key)
+                            iot_key=key, mavlink_key=mavlink_key, params=_boot_params(args.param))
         autopilot = Autopilot(config)
     except BrokerUrlError as exc:
         return _usage_error(f"--mqtt: {exc}")

@@ -12,7 +12,9 @@ from typing import Any
 
 import pytest
 from companion_process import CompanionProcess
+from mock_autopilot import MockAutopilot
 
+from companion.demo import offboard_loss_s
 from policies.artifacts.artifact import write_artifact
 from policies.exact.solver import solve_average
 from policies.world.model import Model
@@ -45,3 +47,21 @@ def companion_factory(tmp_path: Path) -> Iterator[Callable[..., CompanionProcess
         if companion.process.poll() is None:
             companion.process.kill()
             companion.process.wait()
+
+
+@pytest.fixture
+def mock_autopilot_factory(
+        mock_autopilot_factory: Callable[..., MockAutopilot]) -> Callable[..., MockAutopilot]:
+    """The mocks of the end-to-end flights keep PX4's offboard-loss timeout (1 s) in wall time.
+
+    They fly faster than the clock, and the mock counts COM_OF_LOSS_T in world time: at speedup 5
+    PX4's 1 s would leave the companion 0.2 s of wall time, which a loaded CI machine can miss. A
+    test that sets COM_OF_LOSS_T itself keeps its own value.
+    """
+    def start(*, speedup: float = 1.0, extra: list[str] | None = None, **kwargs: Any) -> MockAutopilot:
+        extra = list(extra or [])
+        if not any(e.startswith("COM_OF_LOSS_T=") for e in extra):
+            extra += ["--param", f"COM_OF_LOSS_T={offboard_loss_s(speedup)}"]
+        return mock_autopilot_factory(speedup=speedup, extra=extra, **kwargs)
+
+    return start

@@ -30,8 +30,9 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     port = free_port()
     companion = companion_factory(port, tiny_policy, mqtt=broker.url,
                                   extra=["--keep-collecting", "--ground-mqtt", ground.url])
+    # PX4's own 1 s COM_OF_LOSS_T (world time), so that the 2 s link drop below trips the failsafe.
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=5, mqtt=broker.url)
+                                  seed=5, mqtt=broker.url, extra=["--param", "COM_OF_LOSS_T=1"])
     wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
     # The broker goes away until the outage has cost the nodes a publish (the vehicle may be charging,
     # drawing nothing, for a while), and comes back.

@@ -224,7 +224,8 @@ def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_let
 ) -> None:
     port = free_port()
     companion = companion_factory(port, tiny_policy)
-    mock = start_mock(mock_autopilot_factory, [port], seed=8)
+    # PX4's own 1 s COM_OF_LOSS_T (world time), so that the 2 s link drop below trips the failsafe.
+    mock = start_mock(mock_autopilot_factory, [port], seed=8, extra=["--param", "COM_OF_LOSS_T=1"])
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]  # > COM_OF_LOSS_T: the failsafe
     assert companion.wait(timeout=20) == 4
