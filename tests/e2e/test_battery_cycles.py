@@ -146,7 +146,11 @@ def test_taking_over_a_vehicle_already_flying(
     assert len(second.route_slots()) == 3, [(r["slot"], r["kind"], r["energy"]) for r in second.slots()]
     tiny = load("tiny")
     nearest = global_location(tiny, RouteGeometry.of(tiny).project(here["north"], here["east"]).along_m)
-    assert second.route_slots()[0]["global_location"] == nearest
+    # It flies on from there: the first slot starts where it hovered, or (the switch to OFFBOARD and
+    # the first slot boundary are a fraction of a slot apart, as the wall clock falls) within the one
+    # slot's advance it may already have flown toward the route's next location.
+    ahead = (second.route_slots()[0]["global_location"] - nearest) % tiny.G
+    assert ahead <= max(tiny.advance), (second.route_slots()[0]["global_location"], nearest)
     assert len(mock.events("armed")) == arms
     assert [e["event"] for e in mock.events() if e["event"] == "takeoff_detected"] == ["takeoff_detected"]
     offboard = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
