@@ -135,7 +135,8 @@ def test_taking_over_a_vehicle_already_flying(
     # the battery full until the companion hears the autopilot (it reads the battery only after the
     # autopilot reports healthy, so it never sees a jump), so that it flies the route.
     here = mock.status()
-    second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "3"])
+    # Two slots: what tiny's 12 units afford on the route beside the flight world's reserve to get home.
+    second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "2"])
 
     def refilled_until_heard() -> bool:
         assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
@@ -143,7 +144,7 @@ def test_taking_over_a_vehicle_already_flying(
 
     wait_until(refilled_until_heard, timeout=30, what="the companion hearing the mock")
     assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
-    assert len(second.route_slots()) == 3, [(r["slot"], r["kind"], r["energy"]) for r in second.slots()]
+    assert len(second.route_slots()) == 2, [(r["slot"], r["kind"], r["energy"]) for r in second.slots()]
     tiny = load("tiny")
     nearest = global_location(tiny, RouteGeometry.of(tiny).project(here["north"], here["east"]).along_m)
     # It flies on from there: the first slot starts where it hovered, or (the switch to OFFBOARD and
