@@ -1,6 +1,6 @@
 """The ground station's figures: ingest rate, dashboard latency, and how many UAVs one process keeps up with.
 
-    .venv/bin/python bench/ground.py [--runs 3] [--packets 30000] [--no-browser]
+    .venv/bin/python bench/ground.py [--runs 3] [--packets 30000] [--no-browser] [--no-fleet]
 
 Everything real: a mosquitto of the bench's own (with the ground settings of docs/ground.md), a
 throwaway PostgreSQL 15 (initdb in a temp dir, as the tests do), `ground serve` as a process, the
@@ -42,6 +42,9 @@ from postgres_server import PostgresServer  # noqa: E402  (tests/ holds the thro
 from ground.db.database import Database, open_database  # noqa: E402
 from ground.messages import Packet  # noqa: E402
 
+# What the ingest's speed and durability depend on: printed with the figures (the throwaway server's
+# settings are tests/postgres_server.py's: initdb's defaults plus fsync=on).
+SERVER_SETTINGS = ("server_version", "synchronous_commit", "fsync", "wal_sync_method", "shared_buffers")
 GROUND_BROKER = "max_queued_messages 1000000\nmax_inflight_messages 10000\n"
 
 
@@ -221,11 +224,15 @@ def main() -> None:
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--packets", type=int, default=30000)
     p.add_argument("--no-browser", action="store_true")
+    p.add_argument("--no-fleet", action="store_true", help="skip 4. (the longest)")
     args = p.parse_args()
     print(f"load average at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     server = PostgresServer().start()
     work = Path(tempfile.mkdtemp(prefix="bench-ground-"))
     try:
+        with open_database(server.new_database()) as db:
+            settings = ", ".join(f"{name} {db.query(f'SHOW {name}')[0][0]}" for name in SERVER_SETTINGS)
+        print(f"PostgreSQL {settings}")
         engines = {"postgresql": server.new_database, "sqlite": lambda: f"sqlite:///{tempfile.mktemp(dir=work)}"}
         print("1. store rate, Database.store in batches of 1000 (packets/s, median of runs)")
         for name, new in engines.items():
@@ -247,27 +254,34 @@ def main() -> None:
             print(f"3. dashboard latency, MQTT publish -> drawn in Chromium, 10 UAVs x 10 slots/s, "
                   f"{len(values)} updates: p50 {1000 * percentile(values, 0.5):.0f} ms, "
                   f"p99 {1000 * percentile(values, 0.99):.0f} ms, max {1000 * max(values):.0f} ms")
-        print("4. UAVs one ground serve (PostgreSQL) keeps up with, each at the demo's rate "
-              "(10 slots/s, 4.4 packets/slot)")
-        best = 0
-        uavs = 25
-        while uavs <= 3200:
-            directory = work / f"fleet-{uavs}"
-            directory.mkdir()
-            ok, figures = keeps_up(server.new_database(), uavs, directory)
-            print(f"   {uavs:>5} UAVs: {figures['packets_per_s']:>8,.0f} packets/s + "
-                  f"{figures['slots_per_s']:,.0f} slot reports/s offered, publisher done in "
-                  f"{figures['publisher_s']:.1f} s, ground caught up "
-                  f"{figures['catch_up_s']:.2f} s later: {verdict(ok, figures)}")
-            if not ok:
-                break
-            best = uavs
-            uavs *= 2
-        print(f"   most UAVs kept up with: {best} (at the demo's 10x speed; {best * 10} flying in real time)"
-              f"{'' if figures['schedule_kept'] else ', at least: the publisher was the limit'}")
+        if not args.no_fleet:
+            fleet(server)
         print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     finally:
         server.cleanup()
+
+
+def fleet(server: PostgresServer) -> None:
+    """4.: doubling the fleet from 25 UAVs until one ground serve falls behind."""
+    work = Path(tempfile.mkdtemp(prefix="bench-ground-fleet-"))
+    print("4. UAVs one ground serve (PostgreSQL) keeps up with, each at the demo's rate "
+          "(10 slots/s, 4.4 packets/slot)")
+    best = 0
+    uavs = 25
+    while uavs <= 3200:
+        directory = work / f"fleet-{uavs}"
+        directory.mkdir()
+        ok, figures = keeps_up(server.new_database(), uavs, directory)
+        print(f"   {uavs:>5} UAVs: {figures['packets_per_s']:>8,.0f} packets/s + "
+              f"{figures['slots_per_s']:,.0f} slot reports/s offered, publisher done in "
+              f"{figures['publisher_s']:.1f} s, ground caught up "
+              f"{figures['catch_up_s']:.2f} s later: {verdict(ok, figures)}")
+        if not ok:
+            break
+        best = uavs
+        uavs *= 2
+    print(f"   most UAVs kept up with: {best} (at the demo's 10x speed; {best * 10} flying in real time)"
+          f"{'' if figures['schedule_kept'] else ', at least: the publisher was the limit'}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,11 @@
-"""PostgreSQL through psycopg 3: a batch of packets is one `INSERT … SELECT FROM unnest(arrays)`.
+"""PostgreSQL through psycopg 3: a batch of packets is a binary `COPY` into a staging table, then one
+`INSERT … SELECT … ON CONFLICT DO NOTHING` into `packet`.
 
-One statement per batch whatever its size (the arrays travel as binary parameters), deduplicated by
-the unique key with `ON CONFLICT DO NOTHING`, which also skips a second copy inside the batch. The
-commit is durable (`synchronous_commit` as the server has it, `on` by default) before the ingest acks.
+The staging table is the connection's own (`TEMPORARY`: not WAL-logged, invisible to other
+sessions, emptied at every commit), so COPY, the fastest way in, cannot break the unique key: the
+deduplication by (uav, node, seq) is the `INSERT`'s, which also skips a second copy inside the batch.
+Both happen in the batch's one transaction, whose commit is durable (`synchronous_commit` as the
+server has it, `on` by default: the WAL is flushed before COMMIT returns) before the ingest acks.
 """
 
 from __future__ import annotations
@@ -19,12 +22,18 @@ from ground.messages import Packet
 # Any constant will do: it names the ground's migration lock among the server's advisory locks.
 MIGRATION_LOCK = 0x6F_72_5F_73  # "or_s"
 
-_INSERT_PACKETS = """
-INSERT INTO packet (uav, node, cell, node_index, seq, ts, slot, received_at, forwarded_at,
-                    ingested_at, payload)
-SELECT u, n, c, i, s, t, k, r, f, %s, p
-FROM unnest(%s::text[], %s::text[], %s::int[], %s::int[], %s::bigint[], %s::float8[], %s::int[],
-            %s::float8[], %s::float8[], %s::text[]) AS batch(u, n, c, i, s, t, k, r, f, p)
+_STAGE_COLUMNS = ("uav", "node", "cell", "node_index", "seq", "ts", "slot", "received_at", "forwarded_at",
+                  "payload")
+_STAGE_TYPES = ("text", "text", "int4", "int4", "int8", "float8", "int4", "float8", "float8", "text")
+_CREATE_STAGE = f"""
+CREATE TEMPORARY TABLE packet_stage ({", ".join(f"{c} {t}" for c, t in zip(_STAGE_COLUMNS, _STAGE_TYPES,
+                                                                          strict=True))})
+ON COMMIT DELETE ROWS
+"""
+_COPY_STAGE = f"COPY packet_stage ({', '.join(_STAGE_COLUMNS)}) FROM STDIN (FORMAT BINARY)"
+_INSERT_PACKETS = f"""
+INSERT INTO packet ({', '.join(_STAGE_COLUMNS)}, ingested_at)
+SELECT {', '.join(_STAGE_COLUMNS)}, %s FROM packet_stage
 ON CONFLICT (uav, node, seq) DO NOTHING
 RETURNING uav, node, seq
 """
@@ -41,6 +50,8 @@ class PostgresDatabase(Database):
         except psycopg.Error as error:
             reason = " ".join(str(error).split())  # one line (libpq puts hints on lines of their own)
             raise DatabaseError(f"{url.redacted}: cannot connect ({reason})") from None
+        self._db.execute(_CREATE_STAGE)  # this connection's, for as long as it lives
+        self._db.commit()
 
     def _execute(self, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
         cursor = self._db.execute(sql.replace("?", "%s"), tuple(params) or None)
@@ -64,12 +75,13 @@ class PostgresDatabase(Database):
         return bool(rows[0][0])
 
     def _insert_packets(self, packets: list[Packet], now: float) -> set[tuple[str, str, int]]:
-        columns: tuple[list[Any], ...] = tuple([] for _ in range(10))
-        for p in packets:
-            for column, value in zip(columns, (p.uav, p.node, p.cell, p.node_index, p.seq, p.ts, p.slot,
-                                               p.received_at, p.forwarded_at, p.payload), strict=True):
-                column.append(value)
-        rows = self._db.execute(_INSERT_PACKETS, (now, *columns)).fetchall()
+        with self._db.cursor() as cursor:
+            with cursor.copy(_COPY_STAGE) as copy:
+                copy.set_types(_STAGE_TYPES)
+                for p in packets:
+                    copy.write_row((p.uav, p.node, p.cell, p.node_index, p.seq, p.ts, p.slot, p.received_at,
+                                    p.forwarded_at, p.payload))
+            rows = cursor.execute(_INSERT_PACKETS, (now,)).fetchall()
         return {(row[0], row[1], int(row[2])) for row in rows}
 
     def _insert_ignoring(self, table: str, columns: Sequence[str], rows: list[tuple[Any, ...]]) -> list[bool]:

@@ -31,6 +31,23 @@ def test_each_packet_is_stored_once_whatever_arrives_twice(database_url: str) ->
         assert db.query("SELECT COUNT(*) FROM (SELECT DISTINCT uav, node, seq FROM packet) AS d")[0][0] == 7
 
 
+def test_a_batch_the_database_refuses_stores_nothing_and_the_next_one_only_its_own(database_url: str) -> None:
+    with open_database(database_url) as db:
+        db.migrate()
+        good = [parse(*data_message("u1", 1, i, 0, slot=4)) for i in range(4)]
+        assert isinstance(good[0], Packet)
+        # A seq beyond BIGINT: both engines refuse it, after the rows before it went in (or to staging).
+        refused = Packet("u1", good[0].node, 1, 0, 2**63, 1.0, 4, None, 1.0, good[0].payload)
+        with pytest.raises(Exception) as raised:
+            db.store([*good[:2], refused])
+        assert not isinstance(raised.value, AssertionError)
+        assert db.packet_count() == 0
+        # Same connection: nothing of the refused batch is left to be inserted with the next one.
+        outcome = db.store(good)
+        assert (outcome.new_packets, outcome.duplicates) == (4, 0)
+        assert db.packet_count() == 4
+
+
 def test_statuses_slots_and_events_are_stored_and_a_resent_one_not_twice(database_url: str) -> None:
     with open_database(database_url) as db:
         db.migrate()
