@@ -91,6 +91,10 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
         total, distinct = db.query("SELECT COUNT(*), COUNT(DISTINCT (uav, node, seq)) FROM packet")[0]
     assert total == distinct == sum(published.values())
     assert ground.starts == 2
+    # Each stops on SIGTERM: the collector, the forwarder and the reporter drain in turn, each within
+    # its own bound (up to about 20 s together when the brokers are slow to answer, as on a loaded
+    # machine just after the ground broker's restart).
     for companion in companions.values():
         companion.terminate()
-        companion.wait(timeout=20)
+    for companion in companions.values():
+        companion.wait(timeout=60)
