@@ -121,6 +121,9 @@ async def test_the_mocks_nodes_publish_signed_packets_through_the_locked_broker(
             packets = [p for slot in range(40) for p in nodes.send(2, slot, float(slot))]
             publisher.offer(packets)
             assert await wait_for(lambda: len(received) == len(packets), 10.0), (len(received), len(packets))
+            # The publisher counts a packet once the broker acknowledged it (QoS 1), which may come
+            # after the subscriber already has it.
+            assert await wait_for(lambda: publisher.published == len(packets), 10.0), publisher.published
         finally:
             for task in (running, collecting):
                 task.cancel()
