@@ -79,22 +79,27 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     wait_until(lambda: sum(ground_packets(postgres_url).values()) >= sum(after.values()) + 10, 60,
                "packets in the ground database after the broker's restart")
 
+    # The nodes fall silent and their last packets leave the mocks; the companions, still flying
+    # their autopilots, pass every one on to the ground.
     published: dict[str, int] = {}
     for uav, mock in mocks.items():
         assert mock.control({"fault": "iot_stop"})["ok"]
-        summary = mock.stop()
-        assert summary is not None
-        published[uav] = int(summary["packets_published"])
+        wait_until(lambda mock=mock: mock.status()["packets_pending"] == 0, 30, "the mock's last packets out")
+        published[uav] = int(mock.status()["packets_published"])
     wait_until(lambda: ground_packets(postgres_url) == published, 60,
                f"the ground database to hold every published packet ({published})")
     with open_database(postgres_url) as db:
         total, distinct = db.query("SELECT COUNT(*), COUNT(DISTINCT (uav, node, seq)) FROM packet")[0]
     assert total == distinct == sum(published.values())
     assert ground.starts == 2
-    # Each stops on SIGTERM: the collector, the forwarder and the reporter drain in turn, each within
-    # its own bound (up to about 20 s together when the brokers are slow to answer, as on a loaded
-    # machine just after the ground broker's restart).
+    # Each companion stops on SIGTERM while its autopilot still answers (the collector, the forwarder
+    # and the reporter drain in turn, each within its own bound), then the mocks stop, having
+    # published nothing more.
     for companion in companions.values():
         companion.terminate()
     for companion in companions.values():
         companion.wait(timeout=60)
+    for uav, mock in mocks.items():
+        summary = mock.stop()
+        assert summary is not None
+        assert int(summary["packets_published"]) == published[uav]
