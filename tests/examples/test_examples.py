@@ -31,8 +31,10 @@ def gain_share(output: str) -> float:
 
 @pytest.mark.e2e
 def test_solve_and_fly_flies_the_optimum_against_the_mock(tmp_path: Path) -> None:
-    out = run("solve_and_fly.py", "--scenario", "tiny", "--slots", "3", "--out", str(tmp_path))
-    assert "outcome done: 3 route slots flown" in out
+    # Two slots: what tiny's battery affords on the route beside the flight world's reserve (with a
+    # third, the slot the companion starts in may already be the one it leaves for the station).
+    out = run("solve_and_fly.py", "--scenario", "tiny", "--slots", "2", "--out", str(tmp_path))
+    assert "outcome done: 2 route slots flown" in out
     assert (tmp_path / "tiny-exact-average" / "manifest.json").is_file()
 
 
