@@ -4,7 +4,8 @@ Loaded from a policy artifact directory or from a table export (`policies export
 --out FILE.json`), both read by `TablePolicy.load`; either is refused when it was made for another
 scenario, with a message saying what differs, and when it was made in another world than the flight
 world (docs/flight-world.md; `any_world` flies it anyway). `fixed:LEVEL` is the baseline that flies
-speed level LEVEL everywhere (an A/B against a learned policy).
+speed level LEVEL everywhere (an A/B against a learned policy). Every level is flown as the flight
+world flies it: no faster than the corners ahead allow (`policies.world.corners`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from numpy.typing import NDArray
 
 from policies.artifacts.table_policy import TableError, TablePolicy, checked_actions
 from policies.exact.baselines import fixed_speed
+from policies.world.corners import flown_levels
 from policies.world.scenario import Scenario
 
 FIXED_PREFIX = "fixed:"
@@ -41,14 +43,18 @@ class SpeedPolicy:
             except TableError as exc:
                 raise PolicyLoadError(str(exc)) from None
         self.source = self.table.source
-        self._levels: list[list[int]] = self.table.actions.tolist()
+        # What the vehicle flies: the table's level, or the fastest the corners ahead allow (the
+        # flight world's own rule, so that the exact evaluation of the table is of what is flown).
+        flown = flown_levels(scenario)
+        self._levels: list[list[int]] = [[flown[g][a] for a in row]
+                                         for g, row in enumerate(self.table.actions.tolist())]
 
     @property
     def actions(self) -> NDArray[np.int64]:
         return self.table.actions
 
     def speed_level(self, global_location: int, energy: int) -> int:
-        """The level to fly from (g, e), e ≥ 1."""
+        """The level to fly from (g, e), e ≥ 1: the table's, capped by the corners ahead."""
         return self._levels[global_location][energy]
 
     @classmethod

@@ -101,20 +101,20 @@ def flights(model: Model, actions: IntArray, gamma: float | None = None) -> Flig
         disc = np.empty((G, E + 1))
         away_disc = away_discount(model, gamma)
 
-    r_table, cost, adv = model.flying_reward, model.energy_cost, model.advance
+    r_table, cost, adv = model.flying_reward, model.flown_cost, model.flown_advance
     flies, away_slots = model.flies, model.away_slots
     mean_packets = model.mean_packets
     for e in range(E + 1):
         a = actions[:, e]
         flown = flies[gs, e, a]
-        g2 = np.where(flown, (gs + adv[a]) % G, 0)
-        e2 = np.where(flown, np.maximum(e - cost[a], 0), 0)
+        g2 = np.where(flown, (gs + adv[gs, a]) % G, 0)
+        e2 = np.where(flown, np.maximum(e - cost[gs, a], 0), 0)
         r = np.where(flown, r_table[gs, a], 0.0)
         target[:, e] = np.where(flown, target[g2, e2], gs)
         reward[:, e] = np.where(flown, r + reward[g2, e2], 0.0)
         slots[:, e] = np.where(flown, 1.0 + slots[g2, e2], away_slots)
         packets[:, e] = np.where(flown, mean_packets + packets[g2, e2], 0.0)
-        energy[:, e] = np.where(flown, cost[a] + energy[g2, e2], 0.0)
+        energy[:, e] = np.where(flown, cost[gs, a] + energy[g2, e2], 0.0)
         if disc_reward is not None and disc is not None and gamma is not None:
             disc_reward[:, e] = np.where(flown, r + gamma * disc_reward[g2, e2], 0.0)
             disc[:, e] = np.where(flown, gamma * disc[g2, e2], away_disc)

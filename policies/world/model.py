@@ -200,10 +200,32 @@ class Model:
         return np.array(self.scenario.advance, dtype=np.int64)
 
     @cached_property
+    def flown_level(self) -> IntArray:
+        """The level flown from `g` when the policy says `a`, shape (G, A): in the flight world the
+        fastest the corners ahead allow (`policies.world.corners`), in the paper's `a` itself."""
+        if self.world == "paper":
+            return np.broadcast_to(np.arange(self.A, dtype=np.int64), (self.G, self.A)).copy()
+        from policies.world.corners import flown_levels
+
+        return np.array(flown_levels(self.scenario), dtype=np.int64).reshape(self.G, self.A)
+
+    @cached_property
+    def flown_advance(self) -> IntArray:
+        """Locations a slot from `g` at level `a` advances, k of the level flown, shape (G, A)."""
+        out: IntArray = self.advance[self.flown_level]
+        return out
+
+    @cached_property
+    def flown_cost(self) -> IntArray:
+        """Energy units a slot from `g` at level `a` costs, m of the level flown, shape (G, A)."""
+        out: IntArray = self.energy_cost[self.flown_level]
+        return out
+
+    @cached_property
     def flying_reward(self) -> FloatArray:
-        """Expected reward Ω + w1·E[d] − w2·m_a of a slot flown from `g` at level `a`, shape (G, A)."""
+        """Expected reward Ω + w1·E[d] − w2·m of a slot flown from `g` at level `a`, shape (G, A)."""
         rw = self.scenario.reward
-        return rw.omega + rw.w1 * self.mean_packets[:, None] - rw.w2 * self.energy_cost[None, :].astype(float)
+        return rw.omega + rw.w1 * self.mean_packets[:, None] - rw.w2 * self.flown_cost.astype(float)
 
     @cached_property
     def flies(self) -> NDArray[np.bool_]:
@@ -212,9 +234,9 @@ class Model:
         e = np.arange(E + 1)[None, :, None]
         if self.world == "paper":
             return np.broadcast_to(e >= 1, (G, E + 1, self.A)).copy()
-        g_next = (np.arange(G)[:, None] + self.advance[None, :]) % G  # (G, A)
+        g_next = (np.arange(G)[:, None] + self.flown_advance) % G  # (G, A)
         need = self.reserve[g_next][:, None, :]
-        return np.asarray(e - self.energy_cost[None, None, :] >= need, dtype=bool)
+        return np.asarray(e - self.flown_cost[:, None, :] >= need, dtype=bool)
 
     @cached_property
     def deciding(self) -> NDArray[np.bool_]:
@@ -231,13 +253,14 @@ class Model:
     def flying_next(self) -> IntArray:
         """Next state of each flying state (g, e) under each action, shape (G, E+1, A).
 
-        A slot flown goes to `((g + k_a) mod G, max(e − m_a, 0))`; a slot that leaves to `leave_next[g]`.
+        A slot flown goes to `((g + k) mod G, max(e − m, 0))` of the level flown; a slot that leaves
+        to `leave_next[g]`.
         """
         G, E, A = self.G, self.E, self.A
         g = np.arange(G)[:, None, None]
         e = np.arange(E + 1)[None, :, None]
-        g_next = (g + self.advance[None, None, :]) % G
-        e_next = np.maximum(e - self.energy_cost[None, None, :], 0)
+        g_next = (g + self.flown_advance[:, None, :]) % G
+        e_next = np.maximum(e - self.flown_cost[:, None, :], 0)
         nxt = np.broadcast_to(g_next * (E + 1) + e_next, (G, E + 1, A))
         leave = np.broadcast_to(self.leave_next[:, None, None], (G, E + 1, A))
         return np.where(self.flies, nxt, leave).astype(np.int64)

@@ -103,7 +103,7 @@ class BatchSimulator:
             a = actions[flown]
             g = self.g[flown]
             d = self.rng.binomial(self._nodes[g], self._p[g])
-            cost = m.energy_cost[a]
+            cost = m.flown_cost[g, a]
             rw = sc.reward
             reward[flown] = rw.omega + rw.w1 * d - rw.w2 * cost
             packets[flown] = d
