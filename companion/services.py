@@ -52,5 +52,7 @@ class MqttServices:
         if self.forwarder is not None:
             await self.forwarder.stop()
         if self.store is not None:
+            kept = self.store.count()
             self.store.close()
+            log.info("packet store %s flushed and closed: %d packets kept", self.store.path, kept)
         await self.reporter.offline()

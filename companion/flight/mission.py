@@ -38,7 +38,7 @@ from companion.flight.state_mapping import FlightState, StateMapper, TelemetryFa
 from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
 from companion.vehicle.anchor import PX4_SITL_HOME
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import Telemetry, Vehicle, VehicleError
+from companion.vehicle.interface import COMMAND_ANSWER_S, Telemetry, Vehicle, VehicleError
 from policies.exact.evaluation import model_of
 from policies.world.route import battery_fraction_per_unit
 from policies.world.scenario import Scenario
@@ -116,6 +116,9 @@ class Mission:
 
     def stop(self, reason: str) -> None:
         """Ask the flight to end (a signal): it hands the vehicle back in HOLD."""
+        log.warning("%s: ending the flight (the vehicle is handed back, each command waiting at most "
+                    "%g s for the autopilot; every packet collected stays in the store)", reason,
+                    COMMAND_ANSWER_S)
         if self._ended is None:
             self.stop_requested = f"stopped:{reason}"  # before the flight began: it will not begin
         else:

@@ -76,6 +76,11 @@ class Telemetry:
     """The autopilot time the battery reading stands for (NaN: the snapshot's own time)."""
 
 
+COMMAND_ANSWER_S = 5.0
+"""Wall seconds within which every `Vehicle` command returns or raises `VehicleError`, whatever the
+link does (a lost autopilot, an answer that never comes): a stop never waits longer on a command."""
+
+
 class VehicleError(RuntimeError):
     """A command to the vehicle failed; the message says which and why."""
 

@@ -6,6 +6,12 @@ clock comes from LOCAL_POSITION_NED's `time_boot_ms`, read raw through MAVSDK's 
 so position and time come from the same message; HOME_POSITION comes the same way (MAVSDK's own home
 has no local x/y). Positions are handed on in the scenario's frame once `set_frame` anchored it
 (`companion.vehicle.anchor`). Only the autopilot with the pinned system id is flown.
+
+Every command waits for the autopilot's answer through MAVSDK's callback (`*_async`), for at most
+`interface.COMMAND_ANSWER_S`, and never in a thread: the asyncio wrapper runs its blocking calls in
+the loop's default executor, whose threads the process waits for on exit, and MAVSDK's own retries
+do not always end (an IN_PROGRESS acknowledgement makes it wait 10 s; an offboard start sent as the
+autopilot vanished kept a stopped companion alive for minutes).
 """
 
 from __future__ import annotations
@@ -15,9 +21,10 @@ import contextlib
 import json
 import logging
 import math
+import threading
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import mavsdk
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -31,10 +38,11 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from companion.vehicle.anchor import Frame, Home
 from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, VehicleError
+from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode, Setpoint, Telemetry, VehicleError
 
 PX4_SYSTEM_ID = 1
 """PX4's MAV_SYS_ID default."""
+T = TypeVar("T")
 
 log = logging.getLogger(__name__)
 mavsdk_log = logging.getLogger("mavsdk")
@@ -96,6 +104,7 @@ class MavsdkVehicle:
         self._mode = FlightMode.UNKNOWN
         self._armed = False
         self._in_air = False
+        self._blocking_calls: list[threading.Thread] = []  # see _in_daemon_thread
 
     # -- link ------------------------------------------------------------------------------------
     async def connect(self, url: str, timeout_s: float = 20.0) -> None:
@@ -116,7 +125,8 @@ class MavsdkVehicle:
         self._watch(self._follow(self._telemetry.subscribe_armed(), self._on_armed))
         self._watch(self._follow(self._telemetry.subscribe_in_air(), self._on_in_air))
         try:
-            capacity = await asyncio.wait_for(self._param.get_param_float("BAT1_CAPACITY"), 3.0)
+            param = self._param._plugin
+            capacity = await self._in_daemon_thread(lambda: param.get_param_float("BAT1_CAPACITY"), 3.0)
             # PX4 ships -1 (unknown): then only battery_remaining is a charge (companion.vehicle.battery).
             self._capacity_mah = float(capacity)
         except Exception as exc:  # any failure means: read the integer percent instead
@@ -124,8 +134,9 @@ class MavsdkVehicle:
             self._capacity_mah = None
         try:
             # PX4 streams BATTERY_STATUS at 1 Hz, a whole slot: ask for more (the mock caps it on the wall).
-            await asyncio.wait_for(self._telemetry.set_rate_battery(10.0), 3.0)
-        except Exception as exc:  # the default rate still works, with the extrapolation below
+            telemetry = self._telemetry._plugin
+            await self._answered("battery rate", lambda done: telemetry.set_rate_battery_async(10.0, done))
+        except VehicleError as exc:  # the default rate still works, with the extrapolation below
             log.info("could not raise the battery rate: %s", exc)
 
     async def _pinned_autopilot(self, url: str, timeout_s: float) -> Any:
@@ -263,32 +274,70 @@ class MavsdkVehicle:
         await self._changed.wait()
 
     # -- commands ------------------------------------------------------------------------------------
-    async def _command(self, what: str, call: Awaitable[Any]) -> None:
+    async def _answered(self, what: str, send: Callable[[Callable[[Any, Any], None]], None]) -> None:
+        """Send a command through MAVSDK's `*_async` call and wait, at most `COMMAND_ANSWER_S`, for the
+        result it hands its callback (on MAVSDK's thread); VehicleError unless SUCCESS."""
+        loop = asyncio.get_running_loop()
+        answer: asyncio.Future[Any] = loop.create_future()
+
+        def on_answer(result: Any, _user_data: Any) -> None:
+            with contextlib.suppress(RuntimeError):  # the loop has closed: nobody waits any more
+                loop.call_soon_threadsafe(_settle, answer, result, None)
+
         try:
-            await call
-        except Exception as exc:  # MAVSDK raises one error type per plugin; all mean: it failed
+            send(on_answer)
+        except Exception as exc:  # a plugin already destroyed, a refused argument
             raise VehicleError(f"{what} failed: {exc}") from exc
+        try:
+            result = await asyncio.wait_for(answer, COMMAND_ANSWER_S)
+        except TimeoutError:
+            raise VehicleError(f"{what} failed: no answer from the autopilot within "
+                               f"{COMMAND_ANSWER_S:g} s") from None
+        if getattr(result, "name", None) != "SUCCESS":
+            raise VehicleError(f"{what} failed: {getattr(result, 'name', result)}")
+
+    async def _in_daemon_thread(self, call: Callable[[], T], timeout_s: float) -> T:
+        """A blocking MAVSDK call with no `*_async` form, on a daemon thread: the process's exit does not
+        wait for it, as it would for the loop's default executor."""
+        loop = asyncio.get_running_loop()
+        answer: asyncio.Future[T] = loop.create_future()
+
+        def run() -> None:
+            try:
+                outcome: tuple[Any, BaseException | None] = (call(), None)
+            except Exception as exc:
+                outcome = (None, exc)
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(_settle, answer, *outcome)
+
+        thread = threading.Thread(target=run, name="mavsdk-call", daemon=True)
+        self._blocking_calls = [t for t in self._blocking_calls if t.is_alive()] + [thread]
+        thread.start()
+        return await asyncio.wait_for(answer, timeout_s)
 
     async def arm(self) -> None:
-        await self._command("arm", self._action.arm())
+        action = self._action._plugin
+        await self._answered("arm", action.arm_async)
 
     async def takeoff(self, altitude_m: float) -> None:
+        action = self._action._plugin
         try:
-            await self._action.set_takeoff_altitude(float(altitude_m))
-        except Exception as exc:  # an autopilot without the parameter takes off to its own default
+            await self._answered("takeoff altitude",
+                                 lambda done: action.set_takeoff_altitude_async(float(altitude_m), done))
+        except VehicleError as exc:  # an autopilot without the parameter takes off to its own default
             log.warning("could not set the takeoff altitude to %.1f m: %s", altitude_m, exc)
-        await self._command("takeoff", self._action.takeoff())
+        await self._answered("takeoff", action.takeoff_async)
 
     async def land(self) -> None:
-        await self._command("land", self._action.land())
+        await self._answered("land", self._action._plugin.land_async)
 
     async def hold(self) -> None:
-        await self._command("hold", self._action.hold())
+        await self._answered("hold", self._action._plugin.hold_async)
 
     async def start_offboard(self, first: Setpoint) -> None:
         # PX4 (and MAVSDK) refuse OFFBOARD unless a setpoint is already streaming.
         await self.set_velocity_ned(first)
-        await self._command("offboard start", self._offboard.start())
+        await self._answered("offboard start", self._offboard._plugin.start_async)
 
     async def set_velocity_ned(self, setpoint: Setpoint) -> None:
         # The binding's call only queues a MAVLink message (no wait for an answer), so it is made here,
@@ -301,11 +350,12 @@ class MavsdkVehicle:
             raise VehicleError(f"velocity setpoint failed: {exc}") from exc
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
+        # Queued only, as a velocity setpoint is: made on the loop.
         north_m, east_m = self._frame.to_local(north_m, east_m)
-        await self._command(
-            "position setpoint",
-            self._offboard.set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg)),
-        )
+        try:
+            self._offboard._plugin.set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg))
+        except Exception as exc:
+            raise VehicleError(f"position setpoint failed: {exc}") from exc
 
     # -- telemetry ------------------------------------------------------------------------------------
     async def telemetry(self) -> AsyncIterator[Telemetry]:
@@ -324,6 +374,13 @@ class MavsdkVehicle:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
         self._tasks.clear()
+        waiting = sum(1 for t in self._blocking_calls if t.is_alive())
+        if self._mavsdk is not None and waiting:
+            # Destroyed under a thread still inside it, the native library would crash: the process's
+            # exit frees it instead.
+            log.warning("MAVSDK is still inside %d call(s) to the autopilot: its link is left to the "
+                        "process's exit", waiting)
+            self._mavsdk = None
         if self._mavsdk is not None:
             # Plugins first, here: collected later in an executor thread, a plugin would destroy
             # itself beside mavsdk.destroy(), and the native library aborts the process.
@@ -332,3 +389,11 @@ class MavsdkVehicle:
             self._plugins.clear()
             self._mavsdk.destroy()
             self._mavsdk = None
+
+
+def _settle(future: asyncio.Future[Any], result: Any, error: BaseException | None) -> None:
+    if not future.done():
+        if error is not None:
+            future.set_exception(error)
+        else:
+            future.set_result(result)

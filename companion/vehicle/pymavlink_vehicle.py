@@ -33,12 +33,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from companion.vehicle.anchor import Frame, Home
 from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, VehicleError
+from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode, Setpoint, Telemetry, VehicleError
 
 PX4_SYSTEM_ID = 1
 COMPANION_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 3
+assert COMMAND_TIMEOUT_S * COMMAND_RETRIES <= COMMAND_ANSWER_S  # the Vehicle's bound on a command
 RESEND_S = 0.05
 """MAVSDK's offboard plugin re-sends the last setpoint every 50 ms (20 Hz)."""
 

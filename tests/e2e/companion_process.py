@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -40,6 +41,13 @@ class CompanionProcess:
 
     def route_slots(self) -> list[dict[str, Any]]:
         return [r for r in self.slots() if r["kind"] == "route"]
+
+    def stored_packets(self) -> int:
+        """Packets in the companion's store now (read beside the running companion)."""
+        if not self.store.exists():
+            return 0
+        with sqlite3.connect(self.store) as db:
+            return int(db.execute("SELECT COUNT(*) FROM packet").fetchone()[0])
 
     def stderr(self) -> str:
         return self.stderr_path.read_text(errors="replace")

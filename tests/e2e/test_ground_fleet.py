@@ -30,15 +30,6 @@ def ground_packets(url: str) -> dict[str, int]:
         return {uav: int(n) for uav, n in db.query("SELECT uav, COUNT(*) FROM packet GROUP BY uav")}
 
 
-def companion_packets(store: Path) -> int:
-    import sqlite3
-
-    if not store.exists():
-        return 0
-    with sqlite3.connect(store) as db:
-        return int(db.execute("SELECT COUNT(*) FROM packet").fetchone()[0])
-
-
 def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
     mosquitto_factory: Callable[..., MosquittoBroker], ground_factory: Callable[..., GroundProcess],
@@ -65,7 +56,7 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     # (Totals, not each UAV: one whose flight a loaded machine cut short collects nothing more, and
     # the ground must still hold all it collected.)
     def collected() -> int:
-        return sum(companion_packets(companion.store) for companion in companions.values())
+        return sum(companion.stored_packets() for companion in companions.values())
 
     wait_until(lambda: collected() >= sum(before.values()) + 15, 60,
                "more packets collected while the ground is down")
@@ -79,27 +70,26 @@ def test_three_uavs_lose_no_packet_across_a_ground_kill_and_a_broker_restart(
     wait_until(lambda: sum(ground_packets(postgres_url).values()) >= sum(after.values()) + 10, 60,
                "packets in the ground database after the broker's restart")
 
-    # The nodes fall silent and their last packets leave the mocks; the companions, still flying
-    # their autopilots, pass every one on to the ground.
+    # The nodes fall silent, their last packets leave the mocks, and the mocks stop: the companions,
+    # their autopilots gone, pass every packet on to the ground.
     published: dict[str, int] = {}
     for uav, mock in mocks.items():
         assert mock.control({"fault": "iot_stop"})["ok"]
         wait_until(lambda mock=mock: mock.status()["packets_pending"] == 0, 30, "the mock's last packets out")
-        published[uav] = int(mock.status()["packets_published"])
+        summary = mock.stop()
+        assert summary is not None
+        published[uav] = int(summary["packets_published"])
     wait_until(lambda: ground_packets(postgres_url) == published, 60,
                f"the ground database to hold every published packet ({published})")
     with open_database(postgres_url) as db:
         total, distinct = db.query("SELECT COUNT(*), COUNT(DISTINCT (uav, node, seq)) FROM packet")[0]
     assert total == distinct == sum(published.values())
     assert ground.starts == 2
-    # Each companion stops on SIGTERM while its autopilot still answers (the collector, the forwarder
-    # and the reporter drain in turn, each within its own bound), then the mocks stop, having
-    # published nothing more.
+    # Each companion stops on SIGTERM, whatever it was doing when its autopilot went (a command to a
+    # dead link waits at most COMMAND_ANSWER_S): the collector, the forwarder and the reporter drain in
+    # turn, each within its own bound (about 20 s together when the brokers are slow to answer, as on
+    # a loaded machine just after the ground broker's restart).
     for companion in companions.values():
         companion.terminate()
     for companion in companions.values():
         companion.wait(timeout=60)
-    for uav, mock in mocks.items():
-        summary = mock.stop()
-        assert summary is not None
-        assert int(summary["packets_published"]) == published[uav]
