@@ -17,8 +17,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
+
+import numpy as np
 
 from companion.vehicle.interface import Setpoint
+from policies.world.flight import PLAN_ACCELERATION_FRACTION, units_per_slot_array
 from policies.world.route import RouteGeometry
 from policies.world.scenario import Scenario
 
@@ -55,7 +59,15 @@ class Limits:
 
 @dataclass(frozen=True)
 class SlotPlan:
-    """What one slot flies: from `start_along_m` at `speed_mps`, starting at autopilot time `start_s`."""
+    """What one slot flies: from `start_along_m` at `speed_mps`, starting at autopilot time `start_s`.
+
+    The model's slots are steps of speed. A vehicle changes speed at bounded acceleration, so the
+    reference is the steps' position averaged over a window of `window_s` centred on now: each
+    change of Δv becomes a ramp of Δv/window_s centred on its slot boundary, the reference is the
+    model's wherever the speed has been steady for half a window on either side, and at a boundary
+    it is `boundary_offset_m` off the location centre (behind when slowing, ahead when speeding up).
+    `window_s` 0 flies the steps.
+    """
 
     start_s: float
     start_along_m: float
@@ -63,15 +75,93 @@ class SlotPlan:
     duration_s: float
     next_speed_mps: float = 0.0
     """The speed of the slot after (the policy's decision there, known now), 0 when it will leave."""
+    later_mps: tuple[float, ...] = ()
+    """The speeds of the slots after that, nearest first (the last one holds beyond)."""
+    earlier_mps: tuple[float, ...] = ()
+    """The speeds of the slots before this one, nearest first (the last one holds beyond)."""
+    window_s: float = 0.0
+
+    def _speed_of_slot(self, i: int) -> float:
+        """Step speed of slot i relative to this one (0 this, 1 the next, −1 the one before)."""
+        if i == 0:
+            return self.speed_mps
+        if i > 0:
+            ahead = (self.next_speed_mps, *self.later_mps)
+            return ahead[min(i, len(ahead)) - 1]
+        if not self.earlier_mps:
+            return self.speed_mps
+        return self.earlier_mps[min(-i, len(self.earlier_mps)) - 1]
+
+    def step_speed(self, u: float) -> float:
+        """The model's speed `u` seconds after the slot's start (a boundary belongs to the slot it ends)."""
+        T = self.duration_s
+        return self._speed_of_slot(math.ceil(u / T) - 1 if u > 0 else math.floor(u / T))
+
+    def _step_position(self, u: float) -> float:
+        """The steps' along-track distance from the start at `u` seconds after the slot's start."""
+        T = self.duration_s
+        i = math.floor(u / T)
+        whole = 0.0
+        if i >= 0:
+            for j in range(i):
+                whole += self._speed_of_slot(j) * T
+        else:
+            for j in range(i, 0):
+                whole -= self._speed_of_slot(j) * T
+        return whole + self._speed_of_slot(i) * (u - i * T)
+
+    def _step_area(self, u0: float, u1: float) -> float:
+        """∫ step position du over [u0, u1] (exact: the position is linear within each slot)."""
+        T = self.duration_s
+        cuts = [u0] + [k * T for k in range(math.floor(u0 / T) + 1, math.ceil(u1 / T))] + [u1]
+        return sum((self._step_position(a) + self._step_position(b)) * (b - a) / 2.0
+                   for a, b in pairwise(cuts))
+
+    def smoothed(self, u: float) -> tuple[float, float]:
+        """(distance from the start, speed) of the reference `u` seconds after the slot's start."""
+        w = self.window_s
+        if w <= 0.0:
+            return self._step_position(u), self.step_speed(u)
+        a, b = u - w / 2.0, u + w / 2.0
+        return self._step_area(a, b) / w, (self._step_position(b) - self._step_position(a)) / w
 
     def reference(self, now_s: float) -> tuple[float, float]:
         """(along-track distance, speed) of the reference point at autopilot time `now_s`."""
-        elapsed = max(now_s - self.start_s, 0.0)
-        if elapsed <= self.duration_s:
-            return self.start_along_m + self.speed_mps * elapsed, self.speed_mps
-        end = self.start_along_m + self.speed_mps * self.duration_s
-        # Into the next slot (its start is late): carry on at the next slot's speed.
-        return end + self.next_speed_mps * (elapsed - self.duration_s), self.next_speed_mps
+        distance, speed = self.smoothed(max(now_s - self.start_s, 0.0))
+        return self.start_along_m + distance, speed
+
+    @property
+    def boundary_offset_m(self) -> float:
+        """Where the reference is at the slot's end, from the centre the model ends it at."""
+        distance, _ = self.smoothed(self.duration_s)
+        return distance - self._step_position(self.duration_s)
+
+
+ENERGY_STEP_S = 0.02
+"""Integration step of a plan's energy against the model's."""
+
+
+def boundary_energy_units(plan: SlotPlan, scenario: Scenario) -> float:
+    """Energy units the plan has used by the slot's end beyond what the model's steps cost: a ramp
+    across a boundary spends before it what it saves after (the power model's `units_per_slot` of
+    the speed, as the mock drains the battery), over the window's reach back."""
+    if plan.window_s <= 0.0:
+        return 0.0
+    T, w = plan.duration_s, plan.window_s
+    n = max(1, math.ceil(2.0 * w / ENERGY_STEP_S))
+    u = T - 2.0 * w + (np.arange(n) + 0.5) * (2.0 * w / n)
+    smooth = np.array([plan.smoothed(x)[1] for x in u])
+    step = np.array([plan.step_speed(x) for x in u])
+    extra = units_per_slot_array(scenario, smooth) - units_per_slot_array(scenario, step)
+    return float(extra.sum() * (2.0 * w / n) / scenario.uav.slot_s)
+
+
+def speed_change_window_s(scenario: Scenario) -> float:
+    """The window that turns the largest change between levels into a ramp at the planned
+    acceleration (`policies.world.flight.PLAN_ACCELERATION_FRACTION` of `vehicle.acceleration_mps2`)."""
+    speeds = scenario.uav.speeds_mps
+    accel = PLAN_ACCELERATION_FRACTION * scenario.vehicle.acceleration_mps2
+    return (max(speeds) - min(speeds)) / accel
 
 
 def clamp(setpoint: Setpoint, limits: Limits) -> Setpoint:

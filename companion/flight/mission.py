@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from companion.flight.charging import fly_charge
-from companion.flight.guidance import SlotPlan
+from companion.flight.guidance import SlotPlan, boundary_energy_units, speed_change_window_s
 from companion.flight.home_reserve import LANDING_RESERVE, feasible, must_go_home
 from companion.flight.manoeuvres import Manoeuvres
 from companion.flight.record import (
@@ -113,6 +113,12 @@ class Mission:
             learning.attach(self.flight_log.note)
         self._ended: asyncio.Future[str] | None = None
         self.stop_requested: str | None = None
+        # The speed plan (companion.flight.guidance.SlotPlan): each change of level is a ramp at the
+        # planned acceleration centred on its slot boundary, so it needs the speeds of the slots
+        # around the one flown: `_earlier` (flown, nearest first) and those the policy will fly.
+        self._window_s = speed_change_window_s(s)
+        self._slots_each_side = math.ceil(self._window_s / 2 / s.uav.slot_s) + 1
+        self._earlier: list[float] = []
 
     def stop(self, reason: str) -> None:
         """Ask the flight to end (a signal): it hands the vehicle back in HOLD."""
@@ -252,24 +258,37 @@ class Mission:
         state = reading.state
         self._slot_boundary(k)
         level = self.policy.speed_level(state.global_location, state.energy)
-        self._steer_slot(k - 1, state, speed=0.0, next_speed=self.scenario.uav.speeds_mps[level])
+        self._earlier = []  # hovering on the point
+        later = self._planned_speeds(state.global_location, state.energy, level)
+        self._steer_slot(k - 1, state, speed=0.0, ahead=[self.scenario.uav.speeds_mps[level], *later])
 
     def _fly_slot(self, k: int, state: FlightState, level: int, off_route: bool) -> None:
         s = self.scenario
         if off_route:
             # Back to the route first (to the point it is closest to); the slot's speed waits.
             self.steering.steer(ToPoint(*self.steering.route.point_at(state.along_m)))
+            self._earlier = []
             return
-        # Where the model says this slot ends, and what the policy will decide there.
-        next_g = (state.global_location + s.advance[level]) % s.G
-        next_e = state.energy - s.uav.energy_cost[level]
-        next_level = self.policy.speed_level(next_g, next_e) if next_e > 0 else 0
-        flies_next = next_e > 0 and self._affords(next_g, next_e, next_level)
-        next_speed = s.uav.speeds_mps[next_level] if flies_next else 0.0
-        self._steer_slot(k, state, speed=s.uav.speeds_mps[level], next_speed=next_speed)
+        ahead = self._planned_speeds(state.global_location, state.energy, level)
+        self._steer_slot(k, state, speed=s.uav.speeds_mps[level], ahead=ahead)
 
-    def _steer_slot(self, k: int, state: FlightState, *, speed: float, next_speed: float) -> None:
+    def _planned_speeds(self, g: int, e: int, level: int) -> list[float]:
+        """The speeds of the slots after the one flown from (g, e) at `level`, as the policy will fly
+        them (positions and energy are deterministic under it); 0 from the slot it will leave in."""
+        s, speeds = self.scenario, []
+        for _ in range(self._slots_each_side):
+            g, e = (g + s.advance[level]) % s.G, e - s.uav.energy_cost[level]
+            level = self.policy.speed_level(g, e) if e > 0 else 0
+            if e <= 0 or not self._affords(g, e, level):
+                break
+            speeds.append(s.uav.speeds_mps[level])
+        return speeds + [0.0] * (self._slots_each_side - len(speeds))
+
+    def _steer_slot(self, k: int, state: FlightState, *, speed: float, ahead: list[float]) -> None:
         slot_s = self.scenario.uav.slot_s
         plan = SlotPlan(start_s=k * slot_s, start_along_m=self.steering.route.location_centre_along_m(
-            state.global_location), speed_mps=speed, duration_s=slot_s, next_speed_mps=next_speed)
+            state.global_location), speed_mps=speed, duration_s=slot_s, next_speed_mps=ahead[0],
+            later_mps=tuple(ahead[1:]), earlier_mps=tuple(self._earlier), window_s=self._window_s)
         self.steering.steer(AlongRoute(plan, state.along_m))
+        self.mapper.expect_offsets(plan.boundary_offset_m, boundary_energy_units(plan, self.scenario))
+        self._earlier = [speed, *self._earlier][: self._slots_each_side]

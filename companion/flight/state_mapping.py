@@ -23,7 +23,13 @@ from dataclasses import dataclass, replace
 from enum import Enum
 
 from companion.vehicle.interface import Telemetry
-from policies.world.route import Projection, RouteGeometry, energy_units, global_location
+from policies.world.route import (
+    Projection,
+    RouteGeometry,
+    battery_fraction_per_unit,
+    energy_units,
+    global_location,
+)
 from policies.world.scenario import Scenario
 
 # A jump is a move faster than this many times the scenario's top speed (plus a margin for noise).
@@ -153,10 +159,19 @@ class StateMapper:
         self._last: tuple[float, float, float, float] | None = None  # time, north, east, along
         self._jumps = 0
         self.predicted_energy: int | None = None
+        self._along_offset_m = 0.0
+        self._energy_offset_units = 0.0
 
     def expect_energy(self, energy: int | None) -> None:
         """What the model says the energy will be at the next reading (None: no prediction)."""
         self.predicted_energy = energy
+
+    def expect_offsets(self, along_m: float, energy_units: float) -> None:
+        """Where the speed plan puts the vehicle at the next reading against the model's slot end:
+        `along_m` from the location centre, `energy_units` more used than the model's costs (a change
+        of speed ramps across the boundary: `SlotPlan.boundary_offset_m`, `boundary_energy_units`).
+        The next reading is read back to the model's state by them; later ones are not."""
+        self._along_offset_m, self._energy_offset_units = along_m, energy_units
 
     def read(
         self, t: Telemetry | None, wall_now_s: float, stale_after_s: float | None = None
@@ -190,12 +205,14 @@ class StateMapper:
             faults.add(TelemetryFault.BATTERY_UNKNOWN)
             energy = self.predicted_energy if self.predicted_energy is not None else 0
         else:
-            energy = energy_from_battery(self.scenario, fraction, t.battery_resolution, self.predicted_energy)
+            modelled = fraction + self._energy_offset_units * battery_fraction_per_unit(self.scenario)
+            energy = energy_from_battery(self.scenario, modelled, t.battery_resolution, self.predicted_energy)
             predicted = self.predicted_energy
             if t.in_air and predicted is not None and energy > predicted + PLAUSIBLE_SLACK_UNITS:
                 faults.add(TelemetryFault.BATTERY_IMPLAUSIBLE)
                 energy = predicted
-        g = global_location(self.scenario, projection.along_m)
+        g = global_location(self.scenario, projection.along_m - self._along_offset_m)
+        self._along_offset_m = self._energy_offset_units = 0.0
         state = FlightState(
             cell=self.scenario.cell_of(g),
             location=g % self.scenario.L,

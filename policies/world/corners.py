@@ -27,12 +27,10 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+from policies.world.flight import PLAN_ACCELERATION_FRACTION
 from policies.world.route import RouteGeometry
 from policies.world.scenario import Scenario
 
-PLAN_ACCELERATION_FRACTION = 0.8
-"""Corners are planned at this fraction of the vehicle's acceleration limit (the tracking margin);
-the same fraction as the flight world's transit plans (`policies.world.flight`)."""
 STRAIGHT_RAD = 1e-6
 """Deflections below this are no corner."""
 

@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
 
-from companion.flight.guidance import MAX_VERTICAL_MPS, Guidance, Limits, Setpoint, SlotPlan, clamp
+from companion.flight.guidance import (
+    MAX_VERTICAL_MPS,
+    Guidance,
+    Limits,
+    Setpoint,
+    SlotPlan,
+    boundary_energy_units,
+    clamp,
+    speed_change_window_s,
+)
 from policies.world.scenario import load
 
 PAPER = load("paper")  # square of 60 m sides, flown north first; speeds 5, 10, 15; altitude 20 m
@@ -115,3 +125,33 @@ def test_flying_to_a_point_slows_down_near_it_in_time_to_stop() -> None:
     for distance in (1.0, 5.0, 10.0, 20.0, 40.0):
         sp = guidance.to_point(30.0 + distance, 30.0, 30.0, 30.0, -20.0)
         assert sp.north_mps <= math.sqrt(2 * 2.5 * distance) + 1e-9
+
+
+def test_a_change_of_speed_is_a_ramp_centred_on_its_boundary_that_ends_where_the_model_does() -> None:
+    # 15 m/s, then 5 m/s from the boundary at t = 1 s: a window of 2.5 s (10 m/s at 4 m/s²).
+    window = speed_change_window_s(PAPER)
+    assert window == pytest.approx((15.0 - 5.0) / (0.8 * PAPER.vehicle.acceleration_mps2))
+    plan = SlotPlan(0.0, 100.0, 15.0, 1.0, next_speed_mps=5.0, later_mps=(5.0, 5.0),
+                    earlier_mps=(15.0, 15.0), window_s=window)
+    times = [i * 0.01 for i in range(-100, 400)]
+    refs = [plan.reference(t)[1] if t >= 0 else plan.smoothed(t)[1] for t in times]
+    # Never faster than the planned acceleration, and steady outside the window around the boundary.
+    accel = [abs(b - a) / 0.01 for a, b in itertools.pairwise(refs)]
+    assert max(accel) <= 0.8 * PAPER.vehicle.acceleration_mps2 + 1e-6
+    assert plan.smoothed(1.0 - window / 2 - 0.01)[1] == pytest.approx(15.0)  # before the slot began
+    assert plan.reference(1.0 + window / 2 + 0.01)[1] == pytest.approx(5.0)
+    # Slowing down, the reference is behind the model's location centre at the boundary by Δv·w/8 …
+    assert plan.boundary_offset_m == pytest.approx(-(15.0 - 5.0) * window / 8)
+    # … and back on the model's steps once the ramp is over: 15 m in the slot, 5 m/s after.
+    along, _ = plan.reference(1.0 + window / 2 + 0.5)
+    assert along == pytest.approx(100.0 + 15.0 + 5.0 * (window / 2 + 0.5))
+    # The ramp spends energy before the boundary that it saves after: counted against the model.
+    assert boundary_energy_units(plan, PAPER) < 0  # slowing early: less used by the boundary
+
+
+def test_steady_speed_plans_are_the_model_steps() -> None:
+    plan = SlotPlan(0.0, 10.0, 10.0, 1.0, next_speed_mps=10.0, later_mps=(10.0,), earlier_mps=(10.0,),
+                    window_s=speed_change_window_s(PAPER))
+    assert plan.reference(0.5) == pytest.approx((15.0, 10.0))
+    assert plan.boundary_offset_m == pytest.approx(0.0)
+    assert boundary_energy_units(plan, PAPER) == pytest.approx(0.0, abs=1e-9)

@@ -11,7 +11,8 @@ from companion.flight.speed_policy import SpeedPolicy
 from policies.exact.baselines import fixed_speed
 from policies.exact.evaluation import exact_figures, model_of
 from policies.world import scenario as scenarios
-from policies.world.corners import PLAN_ACCELERATION_FRACTION, corner_speed, corners, flown_levels
+from policies.world.corners import corner_speed, corners, flown_levels
+from policies.world.flight import PLAN_ACCELERATION_FRACTION
 from policies.world.scenario import Scenario
 
 
