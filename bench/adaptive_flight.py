@@ -8,9 +8,9 @@ seed (common random numbers in the mock), `companion demo` at speedup 10:
     python bench/adaptive_flight.py --scenario bench/scenarios/rect5.toml --charges 12
 
 Printed per flight: realized gain with its 95% interval from battery cycles (renewal-reward), the
-realized gain of each battery cycle, the exact gain in the true world of each table flown ÷ the
-true optimum (the true world with the time away this flight measured), the cycles flown before the
-table is within 1% of it, packets stored vs published, the setpoint stream's longest gap and the
+realized gain of each battery cycle, the exact gain in the true flight world (the world the
+companion flies and re-plans in) of each table flown ÷ that world's optimum, the cycles flown
+before the table is within 1% of it, packets stored vs published, the setpoint stream's longest gap and the
 re-plans' CPU; for (c) also the final estimates against the truth and `policies calibrate` on the
 flight's slot log against the online estimates.
 """
@@ -34,6 +34,7 @@ from policies.artifacts.artifact import write_artifact
 from policies.estimate import to_toml
 from policies.study.exploration import cycles_to_within
 from policies.study.renewal_reward import BatteryCycle, renewal_reward_gain
+from policies.world.model import FLIGHT
 from policies.world.scenario import Scenario, load
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -115,13 +116,11 @@ def judge(
     name: str, true: Scenario, summary: dict[str, Any], out: Path, tables: list[tuple[int | None, Any]]
 ) -> dict[str, Any]:
     cycles = battery_cycles(true, out)
-    away = [c.away_slots for _, c in cycles]
-    world = true.with_charging_time(max(sum(away) / len(away) - 1.0, 1.0)) if away else true
-    optimum = exact_gain(world, solve_optimum(world))
+    optimum = exact_gain(true, solve_optimum(true, FLIGHT), FLIGHT)
     ratios = []
     for start, _ in cycles:
         flown = [t for slot, t in tables if slot is None or slot <= start][-1]
-        ratios.append(exact_gain(world, flown) / optimum)
+        ratios.append(exact_gain(true, flown, FLIGHT) / optimum)
     estimate = renewal_reward_gain([c for _, c in cycles])
     row = {
         "policy": name,
@@ -135,6 +134,7 @@ def judge(
         "stored": summary["packets_stored"],
         "published": summary["packets_published"],
         "max_gap_ms": summary["setpoint_max_gap_ms"],
+        "away_slots": [c.away_slots for _, c in cycles],
     }
     print(json.dumps(row), flush=True)
     return row
@@ -168,9 +168,9 @@ def main() -> None:
             tables = [(u["slot"], npz[f"update_{u['update']}"]) for u in updates]
         else:
             actions = (
-                solve_optimum(prior)
+                solve_optimum(prior, FLIGHT)
                 if name == "prior-optimum"
-                else d3ql_table(prior, Path("out/bench-adaptive"))
+                else d3ql_table(prior, Path("out/bench-adaptive"), FLIGHT)
             )
             artifact = write_artifact(
                 base / f"{name}-artifact",

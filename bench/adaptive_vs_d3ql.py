@@ -3,6 +3,9 @@ and the adaptive companion's re-planning, flown the same way with common random 
 
     python bench/adaptive_vs_d3ql.py --seeds 10 --cycles 12            # the model world (fast)
 
+The model world (`policies.adapt.ModelFlight`) is the paper's: everything here is solved, trained and
+judged in `PAPER`.
+
 (a) `prior-optimum`: the exact average-reward optimum of the prior, flown throughout;
 (b) `d3ql-prior`: D3QL (average mode, 5·10⁴ steps, seed 0) trained offline on the prior, flown throughout;
 (c) `adaptive`: the prior's optimum first, then the exact optimum of the believed world re-solved at
@@ -27,15 +30,16 @@ import numpy as np
 from policies.adapt import ModelFlight, exact_gain, replan, rotated_rates, solve_optimum
 from policies.estimate import FlightEstimator
 from policies.study.exploration import cycles_to_within
-from policies.world.model import IntArray
+from policies.world.model import PAPER, IntArray, World
 from policies.world.scenario import Scenario, load
 
 SCENARIOS = ("paper", "bench/scenarios/rect5.toml", "bench/scenarios/six6.toml")
 D3QL_STEPS = 50_000
 
 
-def d3ql_table(prior: Scenario, cache: Path) -> IntArray:
-    path = cache / f"{prior.name}-{prior.fingerprint()[:12]}-d3ql.npy"
+def d3ql_table(prior: Scenario, cache: Path, world: World = PAPER) -> IntArray:
+    suffix = "" if world == PAPER else f"-{world}"  # the paper world's tables were cached unsuffixed
+    path = cache / f"{prior.name}-{prior.fingerprint()[:12]}-d3ql{suffix}.npy"
     if path.exists():
         table: IntArray = np.load(path)
         return table
@@ -43,7 +47,7 @@ def d3ql_table(prior: Scenario, cache: Path) -> IntArray:
     from policies.learn.d3ql_config import D3QLConfig
 
     started = time.perf_counter()
-    result = train(prior, D3QL_STEPS, 0, D3QLConfig(objective="average"))
+    result = train(prior, D3QL_STEPS, 0, D3QLConfig(objective="average"), world=world)
     print(f"  (D3QL on {prior.name}: {time.perf_counter() - started:.0f} s)", flush=True)
     cache.mkdir(parents=True, exist_ok=True)
     np.save(path, result.actions)
@@ -53,19 +57,19 @@ def d3ql_table(prior: Scenario, cache: Path) -> IntArray:
 def fly(true: Scenario, prior: Scenario, fixed: IntArray | None, seed: int, cycles: int
         ) -> tuple[list[float], list[float], list[tuple[float, int]]]:
     """Per cycle: the exact ratio of the table flown, its realized reward per slot; (reward, slots) each."""
-    optimum = exact_gain(true, solve_optimum(true))
+    optimum = exact_gain(true, solve_optimum(true, PAPER), PAPER)
     flight = ModelFlight(true, seed)
-    estimator = FlightEstimator(prior)
-    actions = fixed if fixed is not None else replan(prior, estimator).actions
+    estimator = FlightEstimator(prior, world=PAPER)
+    actions = fixed if fixed is not None else replan(prior, estimator, world=PAPER).actions
     ratios, realized, pairs = [], [], []
     for _ in range(cycles):
-        ratios.append(exact_gain(true, actions) / optimum)
+        ratios.append(exact_gain(true, actions, PAPER) / optimum)
         cycle = flight.fly_cycle(actions)
         realized.append(cycle.reward / cycle.slots)
         pairs.append((cycle.reward, cycle.slots))
         if fixed is None:
             estimator.observe_all(cycle.records)
-            actions = replan(prior, estimator).actions
+            actions = replan(prior, estimator, world=PAPER).actions
     return ratios, realized, pairs
 
 
@@ -93,8 +97,8 @@ def main() -> None:
     for name in args.scenario or SCENARIOS:
         true = load(name)
         prior = rotated_rates(true)
-        optimum = exact_gain(true, solve_optimum(true))
-        tables: dict[str, IntArray | None] = {"prior-optimum": solve_optimum(prior),
+        optimum = exact_gain(true, solve_optimum(true, PAPER), PAPER)
+        tables: dict[str, IntArray | None] = {"prior-optimum": solve_optimum(prior, PAPER),
                                               "d3ql-prior": d3ql_table(prior, args.cache), "adaptive": None}
         runs = {k: [fly(true, prior, table, seed, args.cycles) for seed in range(args.seeds)]
                 for k, table in tables.items()}

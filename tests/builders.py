@@ -41,3 +41,19 @@ def away_slot(slot: int) -> SlotRecord:
 
 def no_state_slot(slot: int) -> SlotRecord:
     return SlotRecord(slot, float(slot), "no_state")
+
+
+def adaptive_tiny() -> Scenario:
+    """`tiny` with room for its speeds to matter in the flight world (24 units, ω = 1, p = (0.02,
+    0.9)): there the optimum flies the sparse cell fast, and the optimum believed with the cells'
+    rates rotated (`policies.adapt.rotated_rates`) earns 55% of it, so that learning p pays; any belief
+    within 0.06 of the sparse cell's p and 0.1 of the dense one's gives the optimum. (Tiny itself flies
+    level 0 everywhere whatever p is: nothing for a re-plan to change.)"""
+    from policies.world.scenario import from_dict, load
+
+    d = load("tiny").to_dict()
+    d["name"] = "tiny-adapt"
+    d["uav"]["battery_units"] = 24
+    d["reward"]["omega"] = 1.0
+    d["iot"]["p"] = [0.02, 0.9]
+    return from_dict(d, source="tiny-adapt")

@@ -11,7 +11,8 @@ boundary which table to fly (`companion.flight.mission.Replanning`). Around that
 - **re-planning**: when a charge begins, once the last route slots have settled, and (with
   `replan_every_slots`) every that many route slots, a snapshot of the estimator goes to a worker
   process (`companion.adapt.worker`: a thread would hold the GIL against the setpoint stream) that
-  solves the believed world exactly (`policies.adapt.replan`); the
+  solves the believed scenario exactly in the world the companion flies (`policies.adapt.replan`,
+  `AdaptConfig.world`: the flight world); the
   slot loop and the setpoint stream never wait for it. The new table takes over at the first slot
   boundary after it is ready, with a `policy_update` event (QoS 1) carrying the estimates, their
   intervals and the predicted gain;
@@ -33,9 +34,10 @@ from typing import Any, Protocol
 from companion.adapt.estimate_store import EstimateStore
 from companion.adapt.worker import ReplanWorker, WorkerKind
 from companion.flight.record import Reporting
-from companion.flight.speed_policy import SpeedPolicy
+from companion.flight.speed_policy import FLOWN_WORLD, SpeedPolicy
 from policies.adapt import DEFAULT_RULE, Plan, Rule, replan
 from policies.estimate import PACKETS_KIND, EstimateError, FlightEstimator, Prior
+from policies.world.model import World
 from policies.world.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -72,6 +74,9 @@ class AdaptConfig:
     seed: int = 0
     """Seed of posterior sampling (re-plan n draws with seed + n)."""
     worker: WorkerKind = "process"
+    world: World = FLOWN_WORLD
+    """The world the tables are solved and judged in, and the estimator reads the time away in: the
+    one the companion flies (docs/flight-world.md), so that a re-plan optimizes what is flown."""
     settle_wall_s: float = SETTLE_WALL_S
 
 
@@ -93,7 +98,7 @@ class Learning:
         self.config = config
         prior = (Prior.uniform(scenario) if config.uniform_prior
                  else Prior.from_scenario(scenario, config.prior_weight))
-        self.estimator = FlightEstimator(scenario, prior)
+        self.estimator = FlightEstimator(scenario, prior, world=config.world)
         self.policy = policy
         self.reporting = reporting
         self.packets = packets
@@ -133,7 +138,7 @@ class Learning:
     def initial_plan(self) -> Plan:
         """The believed world's optimum before flying (synchronous: call it before the flight)."""
         plan = replan(self.scenario, self.estimator, self.config.rule, rng=self.rng,
-                      learn_energy=self.config.learn_energy)
+                      learn_energy=self.config.learn_energy, world=self.config.world)
         self._adopt(plan, None, "start")
         return plan
 
@@ -210,7 +215,8 @@ class Learning:
         try:
             self._replans += 1
             plan = await self.worker.replan(self.scenario, snapshot, self.config.rule,
-                                            self.config.seed + self._replans, self.config.learn_energy)
+                                            self.config.seed + self._replans, self.config.learn_energy,
+                                            self.config.world)
             if self.store is not None:
                 await asyncio.to_thread(self.store.save, self.scenario.name, snapshot.state())
         except Exception:  # a failed re-plan leaves the current table flying

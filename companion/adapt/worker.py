@@ -18,6 +18,7 @@ from typing import Literal
 
 from policies.adapt import Plan, Rule, replan
 from policies.estimate import FlightEstimator
+from policies.world.model import World
 from policies.world.scenario import Scenario
 
 WorkerKind = Literal["process", "thread"]
@@ -29,9 +30,9 @@ def _warm() -> bool:
     return True
 
 
-def _replan(scenario: Scenario, estimator: FlightEstimator, rule: Rule, seed: int, learn_energy: bool
-            ) -> Plan:
-    return replan(scenario, estimator, rule, rng=random.Random(seed), learn_energy=learn_energy)
+def _replan(scenario: Scenario, estimator: FlightEstimator, rule: Rule, seed: int, learn_energy: bool,
+            world: World) -> Plan:
+    return replan(scenario, estimator, rule, rng=random.Random(seed), learn_energy=learn_energy, world=world)
 
 
 class ReplanWorker:
@@ -51,12 +52,13 @@ class ReplanWorker:
         self._pool.submit(_warm).result()
 
     async def replan(self, scenario: Scenario, estimator: FlightEstimator, rule: Rule, seed: int,
-                     learn_energy: bool) -> Plan:
+                     learn_energy: bool, world: World) -> Plan:
         if self._pool is None:
             self.start()
         assert self._pool is not None
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._pool, _replan, scenario, estimator, rule, seed, learn_energy)
+        return await loop.run_in_executor(self._pool, _replan, scenario, estimator, rule, seed, learn_energy,
+                                          world)
 
     def close(self) -> None:
         if self._pool is not None:

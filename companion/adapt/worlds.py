@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from policies.io.finite_json import dumps_finite
+from policies.world.model import FLIGHT, World
 from policies.world.scenario import Scenario, ScenarioError
 
 MAY_DIFFER = {("iot", "p"), ("charging", "mean_slots"), ("uav", "energy_cost"), ("learning", "gamma")}
@@ -43,10 +44,12 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def true_world_as_flown(true: Scenario, away_slots: list[int]) -> Scenario:
-    """The world the mock flew, with the time away this flight measured (the paper's world has no
-    transit: its z then stands for the whole time away, as in `companion.report.summary`)."""
-    if not away_slots:
+def true_world_as_flown(true: Scenario, away_slots: list[int], world: World) -> Scenario:
+    """The world the mock flew, as the tables are judged in it. In the flight world that is TRUE
+    itself: its out and back legs are the model's, its swap the mock's (mean z). The paper's world has
+    no transit: its z then stands for the whole time away this flight measured, as in
+    `companion.report.summary`."""
+    if world == FLIGHT or not away_slots:
         return true
     return true.with_charging_time(max(sum(away_slots) / len(away_slots) - 1.0, 1.0))
 
@@ -67,12 +70,18 @@ def adaptive_figures(true: Scenario, away_slots: list[int], learning: Any) -> di
     `adapted_gain_true`: the table flown at the end; `final_plan_gain_true`: the plan made from every
     cycle, at the last charge (the flight ended before it could take over; the next flight's first
     table is solved from the same estimates)."""
-    from policies.adapt import exact_gain, solve_optimum
+    from policies.adapt import exact_gain as gain_in
+    from policies.adapt import solve_optimum
 
-    world = true_world_as_flown(true, away_slots)
+    flown_in: World = learning.config.world
+    world = true_world_as_flown(true, away_slots, flown_in)
+
+    def exact_gain(scenario: Scenario, actions: Any) -> float:
+        return gain_in(scenario, actions, flown_in)
+
     estimates = learning.estimator.estimates()
     plans = learning.plans
-    optimum = exact_gain(world, solve_optimum(world))
+    optimum = exact_gain(world, solve_optimum(world, flown_in))
     adapted = exact_gain(world, learning.policy.actions)
     final = learning.final_plan
     return {
@@ -87,5 +96,7 @@ def adaptive_figures(true: Scenario, away_slots: list[int], learning: Any) -> di
         "prior_gain_true": exact_gain(world, plans[0].actions) if plans else None,
         "optimal_gain_true": optimum,
         "adapted_fraction_of_optimum": adapted / optimum if optimum else None,
-        "true_world": f"{true.source} with the measured time away (z = {world.z:.3f})",
+        "true_world": (f"{true.source} in the flight world (z = {world.z:.3f})" if flown_in == FLIGHT else
+                       f"{true.source} in the paper's world with the measured time away (z = {world.z:.3f})"),
+        "replan_world": flown_in,
     }

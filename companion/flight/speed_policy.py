@@ -18,10 +18,11 @@ from numpy.typing import NDArray
 from policies.artifacts.table_policy import TableError, TablePolicy, checked_actions
 from policies.exact.baselines import fixed_speed
 from policies.world.corners import flown_levels
+from policies.world.model import FLIGHT, World
 from policies.world.scenario import Scenario
 
 FIXED_PREFIX = "fixed:"
-FLOWN_WORLD = "flight"
+FLOWN_WORLD: World = FLIGHT
 """The world a vehicle flies; a table made in another is refused unless asked for."""
 
 

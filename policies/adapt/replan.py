@@ -9,39 +9,38 @@ energy per level; `policies.estimate.calibrated`) and p chosen by the exploratio
 - `sampling` (posterior / Thompson sampling): p drawn from each cell's Beta posterior.
 
 `replan` solves the believed world's average-reward optimum exactly (`policies.exact.solver`) and
-says what it predicts. docs/adaptive.md gives the measurement that chose the companion's rule.
+says what it predicts, in the world the table is flown in (`world`: the flight world, as the companion
+flies it, by default; the model-world studies of `policies.adapt.ModelFlight` use the paper's).
+docs/adaptive.md gives the measurement that chose the companion's rule.
 """
 
 from __future__ import annotations
 
 import random
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
 from policies.estimate import Estimates, FlightEstimator, calibrated
 from policies.exact.evaluation import exact_figures
 from policies.exact.solver import solve_average
-from policies.world.model import PAPER, IntArray, Model
+from policies.world.model import FLIGHT, IntArray, Model, World
 from policies.world.scenario import Scenario, from_dict
 
 Rule = Literal["certainty", "optimism", "sampling"]
 RULES: tuple[Rule, ...] = ("certainty", "optimism", "sampling")
 DEFAULT_RULE: Rule = "certainty"
 
-Solver = Callable[[Scenario], IntArray]
-"""The optimum of a world: a table actions[g, e]."""
-Evaluator = Callable[[Scenario, IntArray], float]
-"""The exact long-run gain of a table in a world."""
 
 
-def solve_optimum(scenario: Scenario) -> IntArray:
-    return solve_average(Model(scenario, PAPER)).policy
+def solve_optimum(scenario: Scenario, world: World = FLIGHT) -> IntArray:
+    """The average-reward optimum of `scenario` in `world`: a table actions[g, e]."""
+    return solve_average(Model(scenario, world)).policy
 
 
-def exact_gain(scenario: Scenario, actions: IntArray) -> float:
-    return exact_figures(scenario, actions, PAPER).gain
+def exact_gain(scenario: Scenario, actions: IntArray, world: World = FLIGHT) -> float:
+    """The exact long-run gain of a table in `scenario`'s `world`."""
+    return exact_figures(scenario, actions, world).gain
 
 
 @dataclass(frozen=True)
@@ -51,18 +50,21 @@ class Plan:
     actions: IntArray
     world: Scenario
     predicted_gain: float
-    """Exact gain of `actions` in `world` (the believed world)."""
+    """Exact gain of `actions` in `world` (the believed scenario) as flown in `flown_in`."""
     rule: Rule
     estimates: Estimates
     cpu_s: float
     """CPU seconds of the solve and its evaluation (the thread's own time)."""
     wall_s: float
+    flown_in: World = FLIGHT
+    """The world the table was solved and is judged in (`policies.world.model.World`)."""
 
     def event(self) -> dict[str, Any]:
         """What a policy change tells the world (the companion's `policy_update` MQTT event)."""
         e = self.estimates
         return {
             "rule": self.rule,
+            "world": self.flown_in,
             "predicted_gain": round(self.predicted_gain, 6),
             "p_estimate": [round(p, 6) for p in e.p],
             "p_interval": [[round(lo, 6), round(hi, 6)] for lo, hi in e.p_interval],
@@ -101,12 +103,17 @@ def believed_world(prior: Scenario, estimator: FlightEstimator, rule: Rule, rng:
 
 
 def replan(prior: Scenario, estimator: FlightEstimator, rule: Rule = DEFAULT_RULE, *,
-           rng: random.Random | None = None, solve: Solver = solve_optimum,
-           evaluate: Evaluator = exact_gain, learn_energy: bool = False) -> Plan:
-    """The believed world's exact optimum (call it in a worker: on `paper` it takes ~0.1 s of CPU)."""
+           rng: random.Random | None = None, learn_energy: bool = False, world: World = FLIGHT) -> Plan:
+    """The believed scenario's exact optimum in `world`, and its exact gain there (call it in a
+    worker: on `paper`'s flight world it takes a few tenths of a second of CPU; bench/replan_cost.py).
+    The estimator must read the time away in the same world (`FlightEstimator.world`): its swap time
+    is what `world` calls z."""
+    if estimator.world != world:
+        raise ValueError(f"re-plan in the {world} world from estimates of the time away in the "
+                         f"{estimator.world} world: their swap times differ")
     cpu, wall = time.thread_time(), time.perf_counter()
-    world = believed_world(prior, estimator, rule, rng or random.Random(0), learn_energy=learn_energy)
-    actions = solve(world)
-    gain = evaluate(world, actions)
-    return Plan(actions, world, gain, rule, estimator.estimates(), time.thread_time() - cpu,
-                time.perf_counter() - wall)
+    believed = believed_world(prior, estimator, rule, rng or random.Random(0), learn_energy=learn_energy)
+    actions = solve_optimum(believed, world)
+    gain = exact_gain(believed, actions, world)
+    return Plan(actions, believed, gain, rule, estimator.estimates(), time.thread_time() - cpu,
+                time.perf_counter() - wall, world)

@@ -1,8 +1,12 @@
-"""`policies calibrate SLOT_LOG... --scenario PRIOR --out CALIBRATED.toml`: the world a flight measured.
+"""`policies calibrate SLOT_LOG... --scenario PRIOR [--world W] --out CALIBRATED.toml`: the world a
+flight measured.
 
 Feeds the slot logs, in the order given, to the estimator the companion runs in flight
 (`policies.estimate`), prints p per cell, the time away and the energy per level with their
-intervals, and writes the calibrated scenario (an ordinary scenario file).
+intervals, and writes the calibrated scenario (an ordinary scenario file). `--world` says which
+world's flight out and back the time away is read against (flight, as `companion --adapt` flies
+and re-plans, by default; paper: z stands for all of it but the depleted slot): the swap time, and
+so the calibrated `charging.mean_slots`, is that world's z.
 """
 
 from __future__ import annotations
@@ -11,7 +15,14 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from policies.commands import SCENARIO_HELP, CommandError, Subparsers, emit, load_scenario
+from policies.commands import (
+    SCENARIO_HELP,
+    CommandError,
+    Subparsers,
+    add_world_argument,
+    emit,
+    load_scenario,
+)
 from policies.estimate import (
     EstimateError,
     Estimates,
@@ -37,6 +48,7 @@ def register(subparsers: Subparsers) -> None:
                    help="node-slots the scenario's p is worth per cell (default: K_c, one slot)")
     p.add_argument("--band-m", type=float, default=DEFAULT_BAND_M,
                    help=f"cross-track metres within which nodes are heard (default {DEFAULT_BAND_M:g})")
+    add_world_argument(p)
     p.add_argument("--learn-energy", action="store_true",
                    help="write the measured energy per level (rounded) into the calibrated scenario")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -55,7 +67,7 @@ def make_prior(args: argparse.Namespace, scenario: Any) -> Prior:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    estimator = FlightEstimator(scenario, make_prior(args, scenario), band_m=args.band_m)
+    estimator = FlightEstimator(scenario, make_prior(args, scenario), band_m=args.band_m, world=args.world)
     for path in args.slot_logs:
         if not path.is_file():
             raise CommandError(f"{path}: no such slot log")
@@ -72,16 +84,18 @@ def run(args: argparse.Namespace) -> int:
             message = str(exc)
             raise CommandError(message if message.startswith(str(path)) else f"{where}: {message}") from None
     estimates = estimator.estimates()
-    result = summary(estimates)
+    result = {"world": args.world, **summary(estimates)}
     if args.out is not None:
         world = calibrated(scenario, estimates, learn_energy=args.learn_energy)
         logs = " ".join(str(p) for p in args.slot_logs)
         args.out.write_text(to_toml(world, f"Calibrated by `policies calibrate` from {logs}\n"
-                                           f"prior: {scenario.source}, {estimates.prior}"), encoding="utf-8")
+                                           f"prior: {scenario.source}, {estimates.prior}; "
+                                           f"swap time read in the {args.world} world"), encoding="utf-8")
         result["calibrated"] = str(args.out)
     if args.json:
         emit({"estimates": estimates.to_dict(), **result}, True)
     else:
+        print(f"world: {args.world} (the swap time is the time away less its flight out and back)")
         print(text(estimates))
         if args.out is not None:
             print(f"calibrated scenario: {args.out}")

@@ -9,6 +9,7 @@ from policies.estimate.estimator import (
     FlightEstimator,
     Prior,
     RunningEstimate,
+    away_overhead,
 )
 
 __all__ = [
@@ -19,6 +20,7 @@ __all__ = [
     "FlightEstimator",
     "Prior",
     "RunningEstimate",
+    "away_overhead",
     "calibrated",
     "read_slot_log",
     "to_toml",

@@ -9,8 +9,8 @@ docs/adaptive.md), used online by the companion (`companion fly --adapt`) and of
   the posterior mean; interval: the equal-tailed credible interval.
 - **time away** (slots from the depleted slot to the slot the route resumes, per charge), and the
   **swap time** it holds: the time away less what the world states for the flight out and back
-  from where the UAV left (`overhead[g]`; 1 in the paper's world, the depleted slot, so that the
-  swap time is its z), and
+  from where the UAV left (`away_overhead`: in the flight world `out_slots[g] + back_slots[g]`; in
+  the paper's world 1, the depleted slot; either way the swap time is the world's z), and
   **energy per slot at each speed level** (the drop of the energy reading over one slot flown at
   that level): running means with a normal-approximation interval over the samples.
 
@@ -35,6 +35,8 @@ from statistics import NormalDist
 from typing import Any
 
 from policies.estimate.beta import beta_quantile
+from policies.exact.evaluation import model_of
+from policies.world.model import FLIGHT, PAPER, World, check_world
 from policies.world.scenario import Scenario
 
 PACKETS_KIND = "packets"
@@ -50,6 +52,17 @@ _PENDING_SLOTS = 4096
 
 class EstimateError(ValueError):
     """A record the estimator cannot read; the message names the field and what is wrong."""
+
+
+def away_overhead(scenario: Scenario, world: World) -> tuple[int, ...]:
+    """Slots of a charge that are not the swap, by where the UAV left the route (g).
+
+    Flight world: its flight out (the leaving slot included) and back, `out_slots[g] + back_slots[g]`
+    (docs/flight-world.md); paper's world: the depleted slot, 1 (z stands for the rest)."""
+    if check_world(world) == PAPER:
+        return (1,) * scenario.G
+    m = model_of(scenario, FLIGHT)
+    return tuple(int(x) for x in m.out_slots + m.back_slots)
 
 
 @dataclass(frozen=True)
@@ -183,7 +196,8 @@ class FlightEstimator:
     """Feed it slot-log records with `observe`; read `estimates()` at any time (cheap)."""
 
     def __init__(self, scenario: Scenario, prior: Prior | None = None, *, confidence: float = 0.95,
-                 band_m: float | None = None, overhead: Sequence[int] | None = None) -> None:
+                 band_m: float | None = None, world: World = FLIGHT, overhead: Sequence[int] | None = None
+                 ) -> None:
         if not 0.0 < confidence < 1.0:
             raise EstimateError(f"confidence must be in (0, 1), got {confidence!r}")
         self.scenario = scenario
@@ -192,8 +206,10 @@ class FlightEstimator:
             raise EstimateError(f"prior {self.prior.description!r} does not fit scenario {scenario.name}")
         self.confidence = confidence
         self.band_m = band_m if band_m is not None else getattr(scenario.iot, "radio_range_m", DEFAULT_BAND_M)
+        self.world = world
+        """The world whose flight out and back the time away is read in (not the swap: `away_overhead`)."""
         # Slots away that are not the swap, by where the UAV left (a tuple: it travels to the worker).
-        self.overhead = tuple(overhead) if overhead is not None else (1,) * scenario.G
+        self.overhead = tuple(overhead) if overhead is not None else away_overhead(scenario, world)
         if len(self.overhead) != scenario.G:
             raise EstimateError(f"overhead has {len(self.overhead)} entries, scenario has G = {scenario.G}")
         n = scenario.N
@@ -336,7 +352,7 @@ class FlightEstimator:
     def snapshot(self) -> FlightEstimator:
         """A copy of what was learned (not the slots in progress), for a worker thread to plan from."""
         copy = FlightEstimator(self.scenario, self.prior, confidence=self.confidence, band_m=self.band_m,
-                               overhead=self.overhead)
+                               world=self.world, overhead=self.overhead)
         copy.restore(self.state())
         return copy
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from builders import adaptive_tiny
 
 from companion.adapt import AdaptConfig, EstimateStore, Learning
 from companion.adapt.worker import WorkerKind
@@ -15,7 +16,12 @@ from companion.flight.speed_policy import SpeedPolicy
 from policies.adapt import exact_gain, rotated_rates, solve_optimum
 from policies.cli import main as policies_main
 from policies.estimate import FlightEstimator
+from policies.exact.evaluation import model_of
 from policies.world.scenario import load
+
+TRUTH = adaptive_tiny()
+FLOWN = model_of(TRUTH, "flight")
+SWAP_SLOTS = 3
 
 
 class Packets:
@@ -50,8 +56,7 @@ def route(slot: int, g: int, energy: int, level: int) -> dict[str, Any]:
 
 def make(tmp_path: Path, packets: Packets, events: Events, worker: WorkerKind = "thread"
          ) -> tuple[Learning, list[dict[str, Any]]]:
-    tiny = load("tiny")
-    prior = rotated_rates(tiny)  # believes p = (0.6, 0.05): wrong
+    prior = rotated_rates(TRUTH)  # believes p = (0.9, 0.02): wrong
     learning = Learning(prior, AdaptConfig(settle_wall_s=0.0, worker=worker),
                         SpeedPolicy(np.zeros((prior.G, prior.E + 1), dtype=np.int64), prior), events, packets,
                         EstimateStore(tmp_path / "store.sqlite"))
@@ -66,49 +71,58 @@ def make(tmp_path: Path, packets: Packets, events: Events, worker: WorkerKind = 
 
 
 async def fly_cycle(learning: Learning, packets: Packets, write: Any, start: int, truth: tuple[float, ...],
-                    rng: np.random.Generator) -> int:
-    """One cycle of the tiny world at level 0 everywhere: 12 slots of 1 unit, then a charge."""
+                    rng: np.random.Generator, full: bool = False) -> int:
+    """One battery cycle of `adaptive_tiny`'s flight world at level 0 everywhere: slots of 1 unit
+    from the energy on resuming (full at the start) while the next slot affords the reserve, then
+    the flight out, the swap and the flight back."""
     k = start
-    for e in range(12, 0, -1):
+    for e in range(TRUTH.E if full else int(FLOWN.return_energy[0]), int(FLOWN.reserve[0]), -1):
         learning.at_slot(k)
         g = (k - start) % 8
         packets.counts[k, g // 4] = int(rng.binomial(8, truth[g // 4]))
         write(route(k, g, e, 0))
         k += 1
     learning.at_slot(k)
-    write({"slot": k, "kind": "depleted", "global_location": 0, "energy": 0})
+    write({"slot": k, "kind": "depleted", "global_location": 0, "energy": int(FLOWN.reserve[0])})
     learning.charge_began(k)
     assert learning._task is not None
     await learning._task
-    for away in range(k + 1, k + 4):
-        write({"slot": away, "kind": "away"})
-    return k + 4
+    away = int(FLOWN.out_slots[0]) + SWAP_SLOTS + int(FLOWN.back_slots[0])
+    for slot in range(k + 1, k + away):
+        write({"slot": slot, "kind": "away"})
+    return k + away
 
 
 async def test_learns_replans_and_adopts_at_a_slot_boundary(tmp_path: Path) -> None:
     packets, events = Packets(), Events()
     learning, log = make(tmp_path, packets, events)
     prior_plan = learning.initial_plan()
-    truth = load("tiny")
+    truth = TRUTH
     k = 0
     rng = np.random.default_rng(1)
-    for _ in range(10):
-        k = await fly_cycle(learning, packets, learning._write, k, truth.iot.p, rng)
+    for cycle in range(10):
+        k = await fly_cycle(learning, packets, learning._write, k, truth.iot.p, rng, full=cycle == 0)
         before = learning.policy
         assert learning.at_slot(k) is not before  # the finished plan takes over at this boundary
     updates = [d for kind, d in events.events if kind == "policy_update"]
     assert len(updates) == 11 and updates[0]["slot"] is None and updates[-1]["slot"] == k
     last = updates[-1]
-    assert abs(last["p_estimate"][0] - 0.05) < 0.1 and abs(last["p_estimate"][1] - 0.6) < 0.1
+    assert abs(last["p_estimate"][0] - 0.02) < 0.05 and abs(last["p_estimate"][1] - 0.9) < 0.1
     assert all(lo <= p <= hi for p, (lo, hi) in zip(last["p_estimate"], last["p_interval"], strict=True))
-    # Planned during the 10th charge: its length is known only when the route resumes.
-    assert last["away_slots"]["samples"] == 9 and last["away_slots"]["mean"] == 4.0
-    optimum = exact_gain(truth.with_charging_time(3.0), solve_optimum(truth.with_charging_time(3.0)))
-    final = exact_gain(truth.with_charging_time(3.0), learning.policy.actions)
-    assert final >= 0.99 * optimum > exact_gain(truth, prior_plan.actions)
+    # Planned during the 10th charge: its length is known only when the route resumes. The swap
+    # time is the time away less the flight world's flight out and back (6 + 5 slots on tiny).
+    assert last["world"] == "flight"
+    assert last["away_slots"]["samples"] == 9 and last["away_slots"]["mean"] == 11 + SWAP_SLOTS
+    assert last["swap_slots"]["mean"] == SWAP_SLOTS == last["charging_mean_slots"]
+    # Judged exactly in the flight world the tables are flown in.
+    optimum = exact_gain(truth, solve_optimum(truth, "flight"), "flight")
+    final = exact_gain(truth, learning.policy.actions, "flight")
+    assert last["predicted_gain"] == round(exact_gain(learning.plans[-1].world, learning.policy.actions,
+                                                      "flight"), 6)
+    assert final >= 0.99 * optimum and exact_gain(truth, prior_plan.actions, "flight") < 0.6 * optimum
     # Every route slot got its packets record, complete.
     counted = [r for r in log if r["kind"] == "packets"]
-    assert len(counted) == 10 * 12 and all(r["complete"] for r in counted)
+    assert len(counted) == 19 + 9 * 14 and all(r["complete"] for r in counted)
     learning.worker.close()
 
 
@@ -133,8 +147,8 @@ async def test_a_restart_goes_on_learning_and_calibrate_reproduces_it(tmp_path: 
     learning, log = make(tmp_path, packets, events, worker="process")  # as in flight
     write = learning._write
     rng = np.random.default_rng(2)
-    k = await fly_cycle(learning, packets, write, 0, (0.05, 0.6), rng)
-    await fly_cycle(learning, packets, write, k, (0.05, 0.6), rng)
+    k = await fly_cycle(learning, packets, write, 0, TRUTH.iot.p, rng, full=True)
+    await fly_cycle(learning, packets, write, k, TRUTH.iot.p, rng)
     await learning.finish(0.0)
     online = learning.estimator.estimates()
     assert learning.updates and learning.final_plan is not None  # re-planned in the worker process
@@ -148,12 +162,17 @@ async def test_a_restart_goes_on_learning_and_calibrate_reproduces_it(tmp_path: 
     prior = tmp_path / "prior.toml"
     from policies.estimate import to_toml
 
-    prior.write_text(to_toml(rotated_rates(load("tiny"))))
+    prior.write_text(to_toml(rotated_rates(TRUTH)))
     assert policies_main(["calibrate", str(path), "--scenario", str(prior), "--out", str(out)]) == 0
     assert load(out).iot.p == online.p
-    offline = FlightEstimator(rotated_rates(load("tiny")))
+    assert load(out).charging.mean_slots == online.swap_slots.mean == SWAP_SLOTS  # the flight world's z
+    offline = FlightEstimator(rotated_rates(TRUTH))
     offline.observe_all(log)
     assert offline.estimates() == online
+    # Read in the paper's world, the same log gives the time away less one slot as z: not the online figure.
+    assert policies_main(["calibrate", str(path), "--scenario", str(prior), "--world", "paper",
+                          "--out", str(out)]) == 0
+    assert load(out).charging.mean_slots == online.away_slots.mean - 1 != online.swap_slots.mean
 
 
 async def test_a_line_it_cannot_read_never_reaches_the_flight(tmp_path: Path) -> None:

@@ -15,8 +15,8 @@ from policies.world.scenario import load
 def test_model_flight_records_give_back_the_world() -> None:
     paper = load("paper")
     flight = ModelFlight(paper, seed=4)
-    estimator = FlightEstimator(paper)
-    actions = solve_optimum(paper)
+    estimator = FlightEstimator(paper, world="paper")  # the model flight flies the paper's world
+    actions = solve_optimum(paper, "paper")
     cycles = [flight.fly_cycle(actions) for _ in range(40)]
     for cycle in cycles:
         estimator.observe_all(cycle.records)
@@ -33,19 +33,19 @@ def test_model_flight_records_give_back_the_world() -> None:
 
 def test_common_random_numbers_across_policies() -> None:
     paper = load("paper")
-    slow = ModelFlight(paper, seed=1).fly_cycle(solve_optimum(paper) * 0)
-    again = ModelFlight(paper, seed=1).fly_cycle(solve_optimum(paper) * 0)
+    slow = ModelFlight(paper, seed=1).fly_cycle(solve_optimum(paper, "paper") * 0)
+    again = ModelFlight(paper, seed=1).fly_cycle(solve_optimum(paper, "paper") * 0)
     assert slow.records == again.records
-    fast = ModelFlight(paper, seed=1).fly_cycle(solve_optimum(paper) * 0 + 2)
+    fast = ModelFlight(paper, seed=1).fly_cycle(solve_optimum(paper, "paper") * 0 + 2)
     # Same battery cycle, same slot on it: the same draws (here the first slot's, in cell 0 both times).
     assert slow.records[1] == fast.records[1]
 
 
 def test_each_rule_believes_its_own_p() -> None:
     tiny = load("tiny")
-    estimator = FlightEstimator(tiny)
+    estimator = FlightEstimator(tiny, world="paper")
     flight = ModelFlight(tiny, seed=0)
-    estimator.observe_all(flight.fly_cycle(solve_optimum(tiny)).records)
+    estimator.observe_all(flight.fly_cycle(solve_optimum(tiny, "paper")).records)
     e = estimator.estimates()
     assert believed_world(tiny, estimator, "certainty", random.Random(0)).iot.p == e.p
     optimistic = believed_world(tiny, estimator, "optimism", random.Random(0)).iot.p
@@ -62,10 +62,23 @@ def test_replan_from_a_wrong_prior_reaches_the_optimum() -> None:
     run = run_rule(paper, prior, "certainty", seed=0, cycles=6)
     assert run.ratio_per_cycle[0] < 0.9  # the prior's table
     assert run.final_ratio >= 0.99 and run.cycles_to_1pct is not None and run.cycles_to_1pct <= 3
-    plan = replan(prior, FlightEstimator(prior))
-    assert plan.predicted_gain == pytest.approx(exact_gain(prior, plan.actions))
+    plan = replan(prior, FlightEstimator(prior, world="paper"), world="paper")
+    assert plan.predicted_gain == pytest.approx(exact_gain(prior, plan.actions, "paper"))
     assert plan.cpu_s < 1.0
-    assert set(plan.event()) >= {"predicted_gain", "p_estimate", "p_interval", "away_slots", "rule"}
+    assert set(plan.event()) >= {"predicted_gain", "p_estimate", "p_interval", "away_slots", "rule", "world"}
+
+
+def test_replan_solves_and_predicts_in_the_flight_world_by_default() -> None:
+    paper = load("paper")
+    prior = rotated_rates(paper)
+    plan = replan(prior, FlightEstimator(prior))
+    assert plan.flown_in == "flight" and plan.event()["world"] == "flight"
+    assert (plan.actions == solve_optimum(prior, "flight")).all()
+    assert plan.predicted_gain == exact_gain(prior, plan.actions, "flight")
+    paper_world = exact_gain(prior, solve_optimum(prior, "paper"), "paper")
+    assert plan.predicted_gain < 0.6 * paper_world  # not the paper's figure
+    with pytest.raises(ValueError, match="time away in the paper world"):
+        replan(prior, FlightEstimator(prior, world="paper"))  # its swap time is another world's z
 
 
 def test_cycles_to_within() -> None:

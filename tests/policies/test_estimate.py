@@ -11,8 +11,9 @@ from typing import Any
 import pytest
 
 from policies.cli import main
-from policies.estimate import EstimateError, FlightEstimator, Prior, calibrated, to_toml
+from policies.estimate import EstimateError, FlightEstimator, Prior, away_overhead, calibrated, to_toml
 from policies.estimate.beta import beta_quantile, regularized_beta
+from policies.exact.evaluation import model_of
 from policies.world.scenario import from_dict, load
 
 
@@ -110,7 +111,7 @@ def test_converges_on_binomial_draws_and_its_interval_covers() -> None:
 
 def test_time_away_and_energy_per_level() -> None:
     tiny = load("tiny")
-    est = FlightEstimator(tiny)
+    est = FlightEstimator(tiny, world="paper")
     log = [route(1, 0, 6, 1), route(2, 0, 4, 0), route(3, 0, 3, 1), route(4, 0, 1, 0),
            {"slot": 5, "kind": "depleted", "global_location": 4, "energy": 0}]
     log += [{"slot": k, "kind": "away"} for k in range(6, 12)]
@@ -169,12 +170,12 @@ def test_a_scenario_written_as_toml_reads_back_equal(name: str, tmp_path: Path) 
 
 def test_calibrated_scenario_carries_the_estimates() -> None:
     tiny = load("tiny")
-    est = FlightEstimator(tiny, Prior.uniform(tiny))
+    est = FlightEstimator(tiny, Prior.uniform(tiny), world="paper")
     est.observe_all([route(1, 0, 12, 1), packets(1, 2), route(2, 0, 9, 0), packets(2, 0),
                      {"slot": 3, "kind": "depleted", "global_location": 0, "energy": 0}, route(13, 0, 12, 0)])
     world = calibrated(tiny, est.estimates())
     assert world.iot.p == est.estimates().p
-    assert world.charging.mean_slots == 9.0  # 10 slots away − the depleted slot
+    assert world.charging.mean_slots == 9.0  # 10 slots away − the depleted slot (the paper's world)
     assert world.uav.energy_cost == (1, 2)   # the model's m_a unless asked
     learned = calibrated(tiny, est.estimates(), learn_energy=True)
     assert learned.uav.energy_cost == (1, 3)  # level 1 measured 3 units; level 0 never measured: prior's
@@ -205,6 +206,37 @@ def test_calibrate_names_the_bad_line(tmp_path: Path, capsys: pytest.CaptureFixt
     assert f"{log}:2" in err and "'packets' must be an integer" in err
     assert main(["calibrate", str(tmp_path / "none.jsonl"), "--scenario", "tiny"]) == 2
     assert "no such slot log" in capsys.readouterr().err
+
+
+def test_the_flight_world_reads_the_swap_past_its_flight_out_and_back_from_where_the_uav_left() -> None:
+    tiny = load("tiny")
+    model = model_of(tiny, "flight")
+    out_back = model.out_slots + model.back_slots  # 6 + 5 on tiny, at every g
+    assert away_overhead(tiny, "flight") == tuple(int(x) for x in out_back)
+    assert away_overhead(tiny, "paper") == (1,) * tiny.G
+    assert FlightEstimator(tiny).overhead == away_overhead(tiny, "flight")  # the default, as flown
+    est = FlightEstimator(tiny)
+    est.observe_all([route(1, 0, 6, 1), {"slot": 2, "kind": "depleted", "global_location": 5, "energy": 5},
+                     route(2 + int(out_back[5]) + 4, 1, 7, 0)])
+    e = est.estimates()
+    assert (e.swap_slots.samples, e.swap_slots.mean) == (1, 4.0)
+    assert calibrated(tiny, e).charging.mean_slots == 4.0
+    with pytest.raises(ValueError, match="world 'moon'"):
+        FlightEstimator(tiny, world="moon")  # type: ignore[arg-type]
+
+
+def test_calibrate_reads_the_time_away_in_the_world_asked(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "slots.jsonl"
+    records = [route(1, 0, 6, 0), {"slot": 2, "kind": "depleted", "global_location": 0, "energy": 5},
+               route(2 + 11 + 3, 0, 7, 0)]
+    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    assert main(["calibrate", str(log), "--scenario", "tiny", "--json"]) == 0
+    flight = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (flight["world"], flight["away_slots"], flight["swap_slots"]) == ("flight", 14.0, 3.0)
+    assert main(["calibrate", str(log), "--scenario", "tiny", "--world", "paper", "--json"]) == 0
+    paper = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (paper["world"], paper["swap_slots"]) == ("paper", 13.0)
 
 
 def test_swap_time_is_the_time_away_less_the_worlds_flight_out_and_back() -> None:
