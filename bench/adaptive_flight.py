@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sqlite3
 import subprocess
@@ -112,6 +113,31 @@ def battery_cycles(scenario: Scenario, out: Path) -> list[tuple[int, BatteryCycl
     return cycles
 
 
+def gaps_by_cause(scenario: Scenario, summary: dict[str, Any], out: Path) -> dict[str, Any]:
+    """The setpoint stream's gaps past 50 ms: where each fell (the slot-log kind of its slot: on the
+    route, the depleted slot that starts the charge loop, away) and whether a re-plan was running."""
+    kinds = {}
+    for line in (out / "slots.jsonl").read_text().splitlines():
+        rec = json.loads(line)
+        if rec.get("kind") != "packets":
+            kinds[rec["slot"]] = rec["kind"]
+    rows = []
+    for gap in summary.get("setpoint_long_gaps", []):
+        known = isinstance(gap["autopilot_s"], float | int) and math.isfinite(gap["autopilot_s"])
+        slot = int(gap["autopilot_s"] // scenario.uav.slot_s) if known else None
+        rows.append({**gap, "slot": slot, "kind": kinds.get(slot, "before/after the slots")})
+    over = [r for r in rows if r["gap_ms"] > 100.0]
+    return {
+        "gaps_over_50ms": len(rows),
+        "gaps_over_100ms": len(over),
+        "gaps_over_100ms_during_replan": sum(r["during_replan"] for r in over),
+        "gaps_over_100ms_by_kind": dict(Counter(r["kind"] for r in over)),
+        "gaps_over_50ms_during_replan": sum(r["during_replan"] for r in rows),
+        "replans_timed": summary.get("replans_timed", 0),
+        "longest": sorted(rows, key=lambda r: -r["gap_ms"])[:5],
+    }
+
+
 def judge(
     name: str, true: Scenario, summary: dict[str, Any], out: Path, tables: list[tuple[int | None, Any]]
 ) -> dict[str, Any]:
@@ -135,6 +161,8 @@ def judge(
         "published": summary["packets_published"],
         "max_gap_ms": summary["setpoint_max_gap_ms"],
         "away_slots": [c.away_slots for _, c in cycles],
+        "gaps": gaps_by_cause(true, summary, out),
+        "attempt": summary["attempt"],
     }
     print(json.dumps(row), flush=True)
     return row

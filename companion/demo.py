@@ -44,7 +44,7 @@ import numpy as np
 
 from companion.adapt import AdaptConfig, Learning
 from companion.adapt.options import AdaptOptionError, adapt_config, add_adapt_arguments
-from companion.adapt.worlds import adaptive_figures, check_same_route, write_updates
+from companion.adapt.worlds import adaptive_figures, check_same_route, setpoint_gaps, write_updates
 from companion.flight.mission import FlightConfig, Mission
 from companion.flight.safety import on_stop_signals
 from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
@@ -118,7 +118,7 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"--- {uav}")
         print(table(summary))
     for key, value in extra.items():
-        if key != "uavs":
+        if key not in ("uavs", "setpoint_long_gaps"):
             print(f"{key:<22}  {value}")
     first = next(iter(summaries.values()))
     if args.json:
@@ -335,6 +335,8 @@ async def _demo(args: argparse.Namespace, scenario: Scenario, policy: SpeedPolic
     }
     if args.world is not None:
         extra["world"] = world.source
+    extra.update(setpoint_gaps(mission.result.stream,
+                               mission.learning if isinstance(mission.learning, Learning) else None))
     if isinstance(mission.learning, Learning):
         extra.update(adaptive_figures(world, mission.result.away_slots, mission.learning))
         extra["policy_updates_log"] = str(write_updates(mission.learning, first.out))

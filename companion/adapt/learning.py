@@ -115,6 +115,9 @@ class Learning:
         self.unreadable = 0
         self.worker = ReplanWorker(config.worker)
         self._replans = 0
+        self.replan_windows: list[tuple[float, float]] = []
+        """`time.monotonic()` when each re-plan in the worker was asked for and when it came back
+        (to tell the setpoint stream's gaps during a re-plan from the others)."""
         self.final_plan: Plan | None = None
         """The last plan made, adopted or not (one made at the last charge is never flown here)."""
 
@@ -214,9 +217,11 @@ class Learning:
         snapshot = self.estimator.snapshot()
         try:
             self._replans += 1
+            asked = time.monotonic()
             plan = await self.worker.replan(self.scenario, snapshot, self.config.rule,
                                             self.config.seed + self._replans, self.config.learn_energy,
                                             self.config.world)
+            self.replan_windows.append((asked, time.monotonic()))
             if self.store is not None:
                 await asyncio.to_thread(self.store.save, self.scenario.name, snapshot.state())
         except Exception:  # a failed re-plan leaves the current table flying

@@ -64,6 +64,22 @@ def write_updates(learning: Any, out: Path) -> Path:
     return path
 
 
+def setpoint_gaps(stream: Any, learning: Any | None) -> dict[str, Any]:
+    """The setpoint stream's gaps past `LONG_GAP_S`, each placed in autopilot time and marked when a
+    re-plan was running in the worker then (the gap overlaps the re-plan's wall window)."""
+    if stream is None:
+        return {}
+    windows = learning.replan_windows if learning is not None else []
+    gaps = []
+    for gap in stream.long_gaps:
+        began = gap.ended_wall_s - gap.gap_ms / 1000.0
+        during = any(began < end and gap.ended_wall_s > start for start, end in windows)
+        gaps.append({"autopilot_s": round(gap.ended_autopilot_s, 3), "gap_ms": round(gap.gap_ms, 1),
+                     "during_replan": during})
+    return {"setpoint_gaps_over_100ms": stream.gaps_over_100ms, "setpoint_long_gaps": gaps,
+            "replans_timed": len(windows)}
+
+
 def adaptive_figures(true: Scenario, away_slots: list[int], learning: Any) -> dict[str, Any]:
     """What `--adapt` adds to the demo's summary: the final estimates and how the tables do in truth.
 

@@ -25,6 +25,9 @@ log = logging.getLogger(__name__)
 AUTOPILOT_HZ = 25.0
 MAX_WALL_HZ = 250.0
 MIN_WALL_HZ = 25.0
+LONG_GAP_S = 0.05
+"""Gaps longer than this (wall) are kept one by one (`StreamFigures.long_gaps`), to say what caused them."""
+MAX_LONG_GAPS = 256
 
 
 
@@ -34,6 +37,17 @@ class SetpointSource(Protocol):
     def setpoint(self, t: Telemetry) -> Setpoint | None:
         """The setpoint for the newest telemetry; None: nothing to send now."""
         ...
+
+
+@dataclass(frozen=True)
+class LongGap:
+    """One gap past `LONG_GAP_S` between two setpoints in a row."""
+
+    ended_wall_s: float
+    """`time.monotonic()` when the setpoint that ended it was sent."""
+    ended_autopilot_s: float
+    """The autopilot's time then (`AutopilotClock.now`): which slot, which manoeuvre."""
+    gap_ms: float
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,9 @@ class StreamFigures:
     """Longest wall-clock gap between two setpoints in a row while streaming."""
     jitter_ms: float
     """Standard deviation of the gaps."""
+    gaps_over_100ms: int = 0
+    long_gaps: tuple[LongGap, ...] = ()
+    """The first `MAX_LONG_GAPS` gaps past `LONG_GAP_S`, in order."""
 
 
 class SetpointStream:
@@ -62,6 +79,8 @@ class SetpointStream:
         self._gap_sum = 0.0
         self._gap_sum_squares = 0.0
         self._gap_max = 0.0
+        self._gaps_over_100ms = 0
+        self._long_gaps: list[LongGap] = []
         self._streaming_autopilot_s = 0.0
         self._task: asyncio.Task[None] | None = None
 
@@ -100,6 +119,10 @@ class SetpointStream:
                     self._gap_sum += gap
                     self._gap_sum_squares += gap * gap
                     self._gap_max = max(self._gap_max, gap)
+                    if gap > LONG_GAP_S:
+                        self._gaps_over_100ms += gap > 0.1
+                        if len(self._long_gaps) < MAX_LONG_GAPS:
+                            self._long_gaps.append(LongGap(now, self._autopilot_now(), gap * 1000.0))
                     self._streaming_autopilot_s += gap * self.clock.speedup
                 last = now
                 self._sent += 1
@@ -112,6 +135,12 @@ class SetpointStream:
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
 
+    def _autopilot_now(self) -> float:
+        try:
+            return self.clock.now()
+        except RuntimeError:  # not seen yet: no autopilot time to place the gap at
+            return math.nan
+
     def figures(self) -> StreamFigures:
         n, total = self._gap_count, self._gap_sum
         variance = max(self._gap_sum_squares / n - (total / n) ** 2, 0.0) if n > 1 else 0.0
@@ -121,5 +150,7 @@ class SetpointStream:
             autopilot_hz=n / self._streaming_autopilot_s if self._streaming_autopilot_s > 0 else 0.0,
             max_gap_ms=self._gap_max * 1000.0,
             jitter_ms=math.sqrt(variance) * 1000.0,
+            gaps_over_100ms=self._gaps_over_100ms,
+            long_gaps=tuple(self._long_gaps),
         )
 

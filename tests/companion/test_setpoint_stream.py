@@ -86,3 +86,31 @@ async def test_a_pause_chosen_by_the_flight_is_not_a_gap() -> None:
     # The 500 ms pause, counted as a gap, would show as one of at least 500 ms; streaming at 25 Hz
     # (40 ms), a gap under half the pause is a late wake-up on a loaded machine, not the pause.
     assert stream.figures().max_gap_ms < 250
+
+
+class StallingVehicle(RecordingVehicle):
+    """Sends as asked, but the third send takes 150 ms (a loop that stalled)."""
+
+    async def set_velocity_ned(self, setpoint: Setpoint) -> None:
+        if len(self.sent) == 2:
+            time.sleep(0.15)  # blocks the event loop, as a stall would
+        await super().set_velocity_ned(setpoint)
+
+
+async def test_each_long_gap_is_kept_with_its_autopilot_time() -> None:
+    vehicle = StallingVehicle()
+    clock = AutopilotClock(speedup=10.0)
+    clock.observe(50.0, time.monotonic())
+    stream = SetpointStream(vehicle, clock, Authority(), Still(Setpoint(1.0, 0.0, 0.0, 0.0)))  # type: ignore[arg-type]
+    stream.start()
+    deadline = time.monotonic() + 30.0
+    while len(vehicle.sent) < 6:
+        assert time.monotonic() < deadline, "the stream did not go on after the stall"
+        await asyncio.sleep(0.01)
+    await stream.stop()
+    figures = stream.figures()
+    stalls = [g for g in figures.long_gaps if g.gap_ms >= 150.0]
+    assert len(stalls) == 1 and figures.gaps_over_100ms >= 1
+    assert vehicle.sent[2] <= stalls[0].ended_wall_s < vehicle.sent[3]  # ended by the stalled send
+    assert 50.0 + 1.5 <= stalls[0].ended_autopilot_s  # 150 ms of wall time is 1.5 s of the autopilot's
+    assert all(g.gap_ms > 50.0 for g in figures.long_gaps)
