@@ -93,7 +93,7 @@ class StallingVehicle(RecordingVehicle):
 
     async def set_velocity_ned(self, setpoint: Setpoint) -> None:
         if len(self.sent) == 2:
-            time.sleep(0.15)  # blocks the event loop, as a stall would
+            time.sleep(0.15)  # noqa: ASYNC251  (blocks the event loop on purpose: a stall)
         await super().set_velocity_ned(setpoint)
 
 
@@ -112,5 +112,5 @@ async def test_each_long_gap_is_kept_with_its_autopilot_time() -> None:
     stalls = [g for g in figures.long_gaps if g.gap_ms >= 150.0]
     assert len(stalls) == 1 and figures.gaps_over_100ms >= 1
     assert vehicle.sent[2] <= stalls[0].ended_wall_s < vehicle.sent[3]  # ended by the stalled send
-    assert 50.0 + 1.5 <= stalls[0].ended_autopilot_s  # 150 ms of wall time is 1.5 s of the autopilot's
+    assert stalls[0].ended_autopilot_s >= 50.0 + 1.5  # 150 ms of wall time is 1.5 s of the autopilot's
     assert all(g.gap_ms > 50.0 for g in figures.long_gaps)
