@@ -15,13 +15,16 @@ Choices beyond the paper, stated here so a reader can check them:
   slots` long; its target discounts the next value by `γ^τ` (SMDP Q-learning, as
   `policies.learn.qlearning` does). The network only ever sees decision states, and its Q-values there
   equal those of the per-slot MDP that the exact solver uses, so the two compare directly.
-- **Away periods are pooled** (`pool_away_periods`): the time away from one location is the same
-  deterministic flight out and back around the same geometric swap every time, so every away
-  transition is valued with the mean `γ^τ` of the away periods seen so far that came back to the
-  same location (in the paper's world, where the time away does not depend on it, of all of them)
-  instead of its own sampled one. The learner still knows nothing of `z`; it only stops paying the variance
-  of one geometric draw per sample, which otherwise drowns the low-energy decisions (whether to
-  fly one more slot before leaving) on `tiny` and `paper` alike.
+- **The swap is pooled** (`pool_away_periods`): an away transition is its own deterministic slots
+  (the decision's slot if it was flown, the slots flown out and back) around the station's
+  geometric swap, which is the same draw wherever the UAV left. Each is valued with its own
+  deterministic part times the mean `γ^C` of all the swaps `C` seen so far, `γ^k · mean(γ^C)`,
+  instead of its own sampled `γ^(k + C)`. The learner still knows nothing of `z`; it only stops
+  paying the variance of one geometric draw per sample, which otherwise drowns the low-energy
+  decisions (whether to fly one more slot before leaving) on `tiny` and `paper` alike. (Pooling
+  whole away periods by location instead, as before, mixed in the flight world the transitions
+  that flew a slot before leaving with those that left at once, one slot shorter, and so misvalued
+  exactly the decision to leave.)
 - **Average-reward mode** (`objective="average"`): the user judges a policy by its gain, the
   long-run reward per slot, and the γ = 0.9 optimum flies worse than "always slowest" on `paper`
   for z ≥ 10. The average mode trains with a discount near 1 (`average_gamma`, 0.99: its exact
@@ -60,11 +63,13 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from torch import nn
+from torch.nn import functional
 
 from policies.learn.d3ql_config import D3QLConfig, Objective
 
 __all__ = ["D3QLConfig", "DuelingQNetwork", "Objective", "Progress", "ReplayBuffer", "TrainResult",
-           "double_q_target", "dueling_q", "greedy_actions", "network_from_weights", "train"]
+           "double_q_target", "dueling_q", "functional_q", "greedy_actions", "network_from_weights",
+           "set_squared_td_gradients", "train"]
 from policies.world.model import DEFAULT_WORLD, FloatArray, IntArray, World
 from policies.world.scenario import Scenario
 from policies.world.simulator import BatchSimulator
@@ -95,6 +100,54 @@ class DuelingQNetwork(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h = self.trunk(x)
         return dueling_q(self.value(h), self.advantage(h))
+
+    def layers(self) -> tuple[torch.Tensor, ...]:
+        """The parameters in the order `functional_q` and `set_squared_td_gradients` take them."""
+        first, second = self.trunk[0], self.trunk[2]
+        assert isinstance(first, nn.Linear) and isinstance(second, nn.Linear)
+        return (first.weight, first.bias, second.weight, second.bias, self.value.weight, self.value.bias,
+                self.advantage.weight, self.advantage.bias)
+
+
+def functional_q(layers: tuple[torch.Tensor, ...], x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
+                                                                            torch.Tensor]:
+    """`DuelingQNetwork.forward` op for op (the same values bit for bit), without the modules' call
+    overhead; also returns the two hidden activations, for `set_squared_td_gradients`."""
+    w1, b1, w2, b2, wv, bv, wa, ba = layers
+    h1 = torch.relu(functional.linear(x, w1, b1))
+    h2 = torch.relu(functional.linear(h1, w2, b2))
+    return dueling_q(functional.linear(h2, wv, bv), functional.linear(h2, wa, ba)), h1, h2
+
+
+def set_squared_td_gradients(network: DuelingQNetwork, s: torch.Tensor, a: torch.Tensor,
+                             y: torch.Tensor) -> None:
+    """Set each parameter's `.grad` to the gradient of `mean((y − Q(s, a))²)`.
+
+    The backward pass written out with the very ops autograd runs for this network (the same
+    matrix products, reductions and masks, in the same layouts), so the gradients equal
+    `loss.backward()`'s bit for bit (tested); it skips the graph's bookkeeping, which costs more
+    than the arithmetic at these sizes.
+    """
+    layers = network.layers()
+    _, _, w2, _, wv, _, wa, _ = layers
+    q_all, h1, h2 = functional_q(layers, s)
+    batch, n_actions = q_all.shape
+    index = a.unsqueeze(1)
+    td = y - q_all.gather(1, index).squeeze(1)
+    # d loss / d Q(s, a): the mean's 1/B times the square's 2·td, negated (td = y − q).
+    g_td = torch.ones((), dtype=td.dtype).expand(batch) / batch * (2 * td)
+    g_q = torch.zeros_like(q_all).scatter_add_(1, index, (-g_td).unsqueeze(1))
+    # Through Q = V + A − mean(A).
+    g_mean = (-g_q).sum(1, keepdim=True)
+    g_adv = g_q + g_mean.expand(batch, n_actions) / n_actions
+    g_value = g_q.sum(1, keepdim=True)
+    g_h2 = torch.ops.aten.threshold_backward(g_value.mm(wv) + g_adv.mm(wa), h2, 0)
+    g_h1 = torch.ops.aten.threshold_backward(g_h2.mm(w2), h1, 0)
+    grads = (g_h1.t().mm(s), g_h1.sum(0, keepdim=True).view(-1), g_h2.t().mm(h1),
+             g_h2.sum(0, keepdim=True).view(-1), g_value.t().mm(h2), g_value.sum(0, keepdim=True).view(-1),
+             g_adv.t().mm(h2), g_adv.sum(0, keepdim=True).view(-1))
+    for parameter, grad in zip(layers, grads, strict=True):
+        parameter.grad = grad
 
 
 def normalised_inputs(
@@ -133,7 +186,8 @@ class ReplayBuffer:
 
     Each holds the input of the decision state, the speed level, the reward of the decision's slot,
     the discount `γ^τ` and the discounted slot count `1 + γ + … + γ^(τ−1)` of the `τ` slots until
-    the next decision, whether it spans an away period, and the next decision state's input.
+    the next decision, whether it spans an away period, the discount `γ^k` of its `k` slots outside
+    the swap (its own discount when it spans none), and the next decision state's input.
     """
 
     def __init__(self, capacity: int, rng: np.random.Generator) -> None:
@@ -145,14 +199,15 @@ class ReplayBuffer:
         self.discounts = np.zeros(capacity, dtype=np.float32)
         self.spans = np.zeros(capacity, dtype=np.float32)
         self.away = np.zeros(capacity, dtype=bool)
-        self.pool = np.zeros(capacity, dtype=np.int64)
+        self.unswapped = np.ones(capacity)
         self.next_inputs = np.zeros((capacity, 3), dtype=np.float32)
         self.size = 0
         self._next = 0
 
     def add(self, inputs: NDArray[np.float32], actions: IntArray, rewards: FloatArray,
             discounts: FloatArray, spans: FloatArray, away: NDArray[np.bool_],
-            next_inputs: NDArray[np.float32], pool: IntArray | None = None) -> None:
+            next_inputs: NDArray[np.float32], unswapped: FloatArray | None = None) -> None:
+        """`unswapped`: `γ^k` of each transition's `k` slots outside the swap (default: `discounts`)."""
         k = len(actions)
         idx = (self._next + np.arange(k)) % self.capacity
         self.inputs[idx] = inputs
@@ -161,27 +216,22 @@ class ReplayBuffer:
         self.discounts[idx] = discounts
         self.spans[idx] = spans
         self.away[idx] = away
-        self.pool[idx] = 0 if pool is None else pool
+        self.unswapped[idx] = discounts if unswapped is None else unswapped
         self.next_inputs[idx] = next_inputs
         self._next = int((self._next + k) % self.capacity)
         self.size = min(self.size + k, self.capacity)
 
-    def sample(self, batch_size: int, away_discount: FloatArray | float | None = None,
-               away_span: FloatArray | float | None = None) -> tuple[torch.Tensor, ...]:
-        """A uniform mini-batch; away periods take their pool's discount and span when given
-        (an array by pool, or one number for all)."""
+    def sample(self, batch_size: int, swap_discount: float | None = None,
+               gamma: float | None = None) -> tuple[torch.Tensor, ...]:
+        """A uniform mini-batch. Given the mean `γ^C` of the swaps and `γ`, an away transition takes
+        the discount `γ^k · swap_discount` and the matching slot count `(1 − discount) / (1 − γ)`."""
         idx = self.rng.integers(0, self.size, size=batch_size)
         discounts, spans = self.discounts[idx], self.spans[idx]
-        if away_discount is not None and away_span is not None:
+        if swap_discount is not None and gamma is not None:
             away = self.away[idx]
-            pool = self.pool[idx]
-            pooled_discount = np.broadcast_to(np.asarray(away_discount, dtype=np.float64), (1,)) if np.ndim(
-                away_discount) == 0 else np.asarray(away_discount)
-            pooled_span = np.broadcast_to(np.asarray(away_span, dtype=np.float64), (1,)) if np.ndim(
-                away_span) == 0 else np.asarray(away_span)
-            pick = pool if len(pooled_discount) > 1 else np.zeros_like(pool)
-            discounts = np.where(away, pooled_discount[pick].astype(np.float32), discounts)
-            spans = np.where(away, pooled_span[pick].astype(np.float32), spans)
+            pooled = self.unswapped[idx] * swap_discount
+            discounts = np.where(away, pooled.astype(np.float32), discounts)
+            spans = np.where(away, ((1 - pooled) / (1 - gamma)).astype(np.float32), spans)
         return (
             torch.from_numpy(self.inputs[idx]),
             torch.from_numpy(self.actions[idx]),
@@ -277,11 +327,8 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     target_every = max(1, cfg.target_update_interval // n)
     # Reward per slot of all experience so far (scaled): the centre ρ̄ of reward centering.
     experience_reward, experience_slots = 0.0, 0
-    # The away periods seen so far, by the location they came back to (one pool in the paper's
-    # world): how many, and the sums of their discounts and spans.
-    pools = scenario.G if world == "flight" else 1
-    away_periods = np.zeros(pools, dtype=np.int64)
-    away_discount_sum, away_span_sum = np.zeros(pools), np.zeros(pools)
+    # The swaps seen so far (the geometric part of every away period): how many, and the sum of γ^C.
+    swaps, swap_discount_sum = 0, 0.0
 
     # The decision each environment took last, waiting for the next decision state to close it.
     pending = np.zeros(n, dtype=bool)
@@ -289,6 +336,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     pending_action = np.zeros(n, dtype=np.int64)
     pending_reward = np.zeros(n)
     pending_slots = np.zeros(n, dtype=np.int64)
+    pending_swap_slots = np.zeros(n, dtype=np.int64)
 
     # Restarts at (0, E) (as in policies.learn.qlearning): due on a staggered timer, made at the
     # environment's next decision, once the transition it was flying has closed on its true successor.
@@ -311,14 +359,14 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
                 discount: FloatArray = np.power(gamma, closed_slots, dtype=np.float64)
                 span: FloatArray = (1 - discount) / (1 - gamma)
                 away = closed_slots > 1
-                pool = (sim.g[deciding][close] if pools > 1 else np.zeros(int(close.sum()), dtype=np.int64))
+                swap_slots = pending_swap_slots[deciding][close]
+                unswapped: FloatArray = np.power(gamma, closed_slots - swap_slots, dtype=np.float64)
                 buffer.add(pending_inputs[deciding][close], pending_action[deciding][close],
-                           closed_reward, discount, span, away, inputs[close], pool)
+                           closed_reward, discount, span, away, inputs[close], unswapped)
                 experience_reward += float(closed_reward.sum())
                 experience_slots += int(closed_slots.sum())
-                np.add.at(away_periods, pool[away], 1)
-                np.add.at(away_discount_sum, pool[away], discount[away])
-                np.add.at(away_span_sum, pool[away], span[away])
+                swaps += int(away.sum())
+                swap_discount_sum += float(np.power(gamma, swap_slots[away], dtype=np.float64).sum())
             restart = restart_due & deciding
             if restart.any():
                 sim.reset(restart)
@@ -333,6 +381,8 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
             pending_inputs[deciding] = inputs
             pending_action[deciding] = chosen
             pending_slots[deciding] = 0
+            pending_swap_slots[deciding] = 0
+        pending_swap_slots += sim.swapping()
         result = sim.step(actions)
         pending_reward[deciding] = result.reward[deciding]
         pending_slots += 1
@@ -344,11 +394,9 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
             fraction = (it - start_iteration) / max(1, iterations - start_iteration)
             for group in optimizer.param_groups:
                 group["lr"] = cfg.learning_rate * lr_ratio**fraction
-            seen = np.maximum(away_periods, 1)
-            no_pool: tuple[None, None] = (None, None)
-            pooled = (away_discount_sum / seen, away_span_sum / seen) if cfg.pool_away_periods else no_pool
+            swap_discount = swap_discount_sum / max(swaps, 1) if cfg.pool_away_periods else None
             for _ in range(updates):
-                _gradient_step(online, target, optimizer, buffer, cfg, center, *pooled)
+                _gradient_step(online, target, optimizer, buffer, cfg, center, swap_discount, gamma)
             if (it - start_iteration) % target_every == 0:
                 target.load_state_dict(online.state_dict())
 
@@ -381,20 +429,16 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
 
 def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: torch.optim.Optimizer,
                    buffer: ReplayBuffer, cfg: D3QLConfig, center: float,
-                   away_discount: FloatArray | None, away_span: FloatArray | None) -> float:
-    """One step on the squared TD error of a uniform mini-batch; returns the batch's mean TD error."""
-    s, a, r, discount, span, s_next = buffer.sample(cfg.batch_size, away_discount, away_span)
+                   swap_discount: float | None, gamma: float) -> None:
+    """One step on the squared TD error of a uniform mini-batch."""
+    s, a, r, discount, span, s_next = buffer.sample(cfg.batch_size, swap_discount, gamma)
     with torch.no_grad():
-        y = double_q_target(r, discount, span, online(s_next), target(s_next), center)
-    q = online(s).gather(1, a.unsqueeze(1)).squeeze(1)
-    td = y - q
-    loss = (td**2).mean()
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
+        y = double_q_target(r, discount, span, functional_q(online.layers(), s_next)[0],
+                            functional_q(target.layers(), s_next)[0], center)
+        set_squared_td_gradients(online, s, a, y)
     if cfg.grad_clip > 0:
         nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
     optimizer.step()
-    return float(td.detach().mean())
 
 
 def network_from_weights(weights: dict[str, NDArray[Any]], n_actions: int) -> DuelingQNetwork:

@@ -72,6 +72,11 @@ class BatchSimulator:
         m = self.model
         return np.where(self.is_charging, self._away_state, self.g * (m.E + 1) + self.e)
 
+    def swapping(self) -> NDArray[np.bool_]:
+        """Which environments are at the station waiting for the swap (`CH(g)`): the geometric part
+        of the time away, as against the deterministic slots flown out and back around it."""
+        return self.is_charging & (self._away_state < self.model.n_flying + self.model.G)
+
     def deciding(self) -> NDArray[np.bool_]:
         """Which environments are in a decision state."""
         return ~self.is_charging & self.model.deciding[self.g, np.clip(self.e, 0, self.scenario.E)]

@@ -43,19 +43,72 @@ def test_replay_buffer_wraps_around_and_keeps_the_newest():
                    np.array([False]), x + 1)
     assert buffer.size == 4
     assert sorted(buffer.rewards.tolist()) == [2.0, 3.0, 4.0, 5.0]
-    s, _, r, discount, span, s_next = buffer.sample(64, away_discount=0.1, away_span=7.0)
+    s, _, r, discount, span, s_next = buffer.sample(64, swap_discount=0.1, gamma=0.9)
     assert torch.equal(s[:, 0], r) and torch.equal(s_next[:, 0], r + 1)
     assert torch.all(discount == 0.9) and torch.all(span == 1.0)  # nothing away: own values kept
 
 
-def test_pooled_away_periods_replace_only_the_away_transitions():
-    buffer = d3ql.ReplayBuffer(2, np.random.default_rng(0))
-    x = np.zeros((2, 3), dtype=np.float32)
-    buffer.add(x, np.array([0, 1]), np.array([1.0, 2.0]), np.array([0.9, 0.3]), np.array([1.0, 5.0]),
-               np.array([False, True]), x)
-    _, a, _, discount, span, _ = buffer.sample(64, away_discount=0.5, away_span=4.0)
-    assert torch.all(discount[a == 0] == 0.9) and torch.all(span[a == 0] == 1.0)
-    assert torch.all(discount[a == 1] == 0.5) and torch.all(span[a == 1] == 4.0)
+def test_pooled_swap_replaces_only_the_swap_of_the_away_transitions():
+    gamma = 0.9
+    buffer = d3ql.ReplayBuffer(3, np.random.default_rng(0))
+    x = np.zeros((3, 3), dtype=np.float32)
+    # A flying slot; an away period of 2 slots out and back around a 3-slot swap; one of 4 around 1.
+    own = np.array([gamma, gamma**5, gamma**5])
+    buffer.add(x, np.array([0, 1, 2]), np.array([1.0, 2.0, 3.0]), own, (1 - own) / (1 - gamma),
+               np.array([False, True, True]), x, unswapped=np.array([gamma, gamma**2, gamma**4]))
+    _, a, _, discount, span, _ = buffer.sample(64, swap_discount=0.5, gamma=gamma)
+    assert torch.all(discount[a == 0] == np.float32(gamma)) and torch.all(span[a == 0] == 1.0)
+    # Each keeps its own slots outside the swap; the swap takes the pooled mean γ^C.
+    for level, k in ((1, 2), (2, 4)):
+        assert torch.allclose(discount[a == level], torch.tensor(gamma**k * 0.5))
+        assert torch.allclose(span[a == level], torch.tensor((1 - gamma**k * 0.5) / (1 - gamma)))
+
+
+@pytest.mark.parametrize(("batch", "n_actions"), [(128, 3), (100, 2), (512, 4)])
+def test_hand_written_gradients_equal_autograds_bit_for_bit(batch, n_actions):
+    torch.manual_seed(batch)
+    network = d3ql.DuelingQNetwork(n_actions, 32)
+    s, y = torch.randn(batch, 3), torch.randn(batch)
+    a = torch.randint(0, n_actions, (batch,))
+    loss = ((y - network(s).gather(1, a.unsqueeze(1)).squeeze(1)) ** 2).mean()
+    loss.backward()
+    autograd = [p.grad.clone() for p in network.layers()]
+    with torch.no_grad():
+        assert torch.equal(d3ql.functional_q(network.layers(), s)[0], network(s))
+        d3ql.set_squared_td_gradients(network, s, a, y)
+    assert all(torch.equal(p.grad, want) for p, want in zip(network.layers(), autograd, strict=True))
+    # A different target changes them: the comparison can fail.
+    with torch.no_grad():
+        d3ql.set_squared_td_gradients(network, s, a, y + 1)
+    assert not torch.equal(network.layers()[0].grad, autograd[0])
+
+
+def test_away_transitions_keep_their_own_slots_outside_the_swap_in_the_flight_world(tiny, monkeypatch):
+    model = Model(tiny)  # the flight world
+    stored: list[tuple[np.ndarray, ...]] = []
+    original_add = d3ql.ReplayBuffer.add
+
+    def add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, unswapped=None):
+        stored.append((np.asarray(away).copy(), np.asarray(discounts).copy(), np.asarray(unswapped).copy(),
+                       next_inputs.copy()))
+        original_add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, unswapped)
+
+    monkeypatch.setattr(d3ql.ReplayBuffer, "add", add)
+    d3ql.train(tiny, 3_000, seed=0, config=d3ql.D3QLConfig(n_envs=8, learning_starts=100))
+    scale = np.array([max(tiny.N - 1, 1), max(tiny.L - 1, 1), tiny.E]) / 2.0
+    kinds = set()
+    for away, discounts, unswapped, next_inputs in stored:
+        assert np.array_equal(unswapped[~away], discounts[~away])  # one slot flown, no swap
+        there = np.rint((next_inputs[away] + 1) * scale).astype(int)
+        g = there[:, 0] * tiny.L + there[:, 1]  # where it left and came back to
+        k = np.rint(np.log(unswapped[away]) / np.log(tiny.learning.gamma)).astype(int)
+        swap = np.rint(np.log(discounts[away] / unswapped[away]) / np.log(tiny.learning.gamma)).astype(int)
+        # Out and back (the decision's slot leaving), or one slot flown first, then out and back.
+        extra = k - (model.out_slots[g] + model.back_slots[g])
+        assert set(extra.tolist()) <= {0, 1}
+        assert np.all(swap >= 1)
+        kinds |= set(extra.tolist())
+    assert kinds == {0, 1}  # both kinds occur, which is why the swap alone is pooled
 
 
 def test_same_seed_same_network(tiny):
@@ -143,9 +196,9 @@ def test_restarts_are_made_at_decisions_after_the_transition_closed(tiny, monkey
     stored: list[tuple[np.ndarray, np.ndarray]] = []
     original_add = d3ql.ReplayBuffer.add
 
-    def add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, pool=None):
+    def add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, unswapped=None):
         stored.append((inputs.copy(), next_inputs.copy(), np.asarray(away).copy()))
-        original_add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, pool)
+        original_add(self, inputs, actions, rewards, discounts, spans, away, next_inputs, unswapped)
 
     monkeypatch.setattr(BatchSimulator, "reset", reset)
     monkeypatch.setattr(d3ql.ReplayBuffer, "add", add)

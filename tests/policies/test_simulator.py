@@ -76,3 +76,29 @@ def test_same_seed_same_flight(tiny):
         runs.append(np.array([sim.step_policy(policy).reward for _ in range(100)]))
     assert np.array_equal(runs[0], runs[1])
     assert not np.array_equal(runs[0], runs[2])
+
+
+
+def test_swapping_is_the_geometric_part_of_the_time_away_in_the_flight_world(tiny):
+    model = Model(tiny)  # the flight world: the slots flown out, the swap CH(g), the slots back
+    sim = BatchSimulator(tiny, n=64, seed=5)
+    policy = fixed_speed(tiny, 1)
+    away, swap = np.zeros(sim.n, dtype=np.int64), np.zeros(sim.n, dtype=np.int64)
+    periods = 0
+    for _ in range(1500):
+        swapping = sim.swapping()
+        state = sim.state_indices()
+        assert np.array_equal(swapping, (state >= model.n_flying) & (state < model.n_flying + model.G))
+        was_away = sim.is_charging.copy()
+        away += was_away
+        swap += swapping
+        sim.step_policy(policy)
+        back = was_away & ~sim.is_charging
+        g = sim.g[back]  # where it left is where it resumes
+        # Away after the slot it leaves in: out_slots − 1 slots out, the swap, back_slots back.
+        assert np.array_equal(away[back] - swap[back], model.out_slots[g] - 1 + model.back_slots[g])
+        assert np.all(swap[back] >= 1)
+        periods += int(back.sum())
+        away[back] = 0
+        swap[back] = 0
+    assert periods > 50
