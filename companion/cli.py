@@ -22,7 +22,7 @@ from companion.run import fly
 from companion.vehicle.anchor import HOME_TOLERANCE_M, PX4_SITL_HOME
 from companion.vehicle.connection_url import ConnectionUrlError, check_connection_url
 from companion.vehicle.mavsdk_vehicle import PX4_SYSTEM_ID
-from companion.vehicle.pymavlink_vehicle import load_signing_key
+from mavlink_link import load_signing_key
 from mqtt_link import FleetKey, FleetKeyError
 from policies.commands.options import integer, number
 from policies.io import OutputPathError, check_writable_file, dumps_finite

@@ -19,7 +19,6 @@ from companion.services import MqttServices
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Vehicle, VehicleError
 from companion.vehicle.mavsdk_vehicle import MavsdkVehicle
-from companion.vehicle.pymavlink_vehicle import PymavlinkVehicle
 from mqtt_link import FleetKey
 
 log = logging.getLogger(__name__)
@@ -71,8 +70,14 @@ async def fly_mission(config: FlightConfig, connect: str, iot: MqttServices, ada
 
     SIGINT and SIGTERM stop it, unless the caller `register`s it instead (a caller flying several
     missions at once, which stops them all on a signal itself)."""
-    vehicle: Vehicle = (MavsdkVehicle(config.system_id) if mavlink_key is None
-                        else PymavlinkVehicle(mavlink_key, config.system_id))
+    vehicle: Vehicle
+    if mavlink_key is None:
+        vehicle = MavsdkVehicle(config.system_id)
+    else:
+        # Imported here: pymavlink adds a tenth of a second to every start, signed or not.
+        from companion.vehicle.pymavlink_vehicle import PymavlinkVehicle
+
+        vehicle = PymavlinkVehicle(mavlink_key, config.system_id)
     learning = learning_for(config, adapt, iot) if adapt is not None else None
     mission = Mission(config, vehicle, iot.reporter, iot.collector, learning)
     if iot.collector is not None:

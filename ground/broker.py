@@ -1,10 +1,14 @@
-"""The ground's MQTT broker address and client (MQTT 3.1.1, as the companions speak)."""
+"""The ground's MQTT broker address (MQTT 3.1.1, as the companions speak); its reconnect backoff is
+`mqtt_link.Backoff`, the companion's."""
 
 from __future__ import annotations
 
-import random
 from dataclasses import dataclass
 from urllib.parse import urlsplit
+
+from mqtt_link import Backoff
+
+__all__ = ["DEFAULT_PORTS", "Backoff", "BrokerAddress", "BrokerUrlError"]
 
 DEFAULT_PORTS = {"mqtt": 1883, "tcp": 1883, "mqtts": 8883, "ssl": 8883}
 
@@ -38,19 +42,3 @@ class BrokerAddress:
     @property
     def url(self) -> str:
         return f"{'mqtts' if self.tls else 'mqtt'}://{self.host}:{self.port}"
-
-@dataclass
-class Backoff:
-    """Exponential reconnect delays with jitter, `first` doubling up to `longest` seconds."""
-
-    first: float = 0.2
-    longest: float = 5.0
-    _next: float = 0.0
-
-    def delay(self) -> float:
-        current = self._next or self.first
-        self._next = min(current * 2.0, self.longest)
-        return current * random.uniform(0.8, 1.2)
-
-    def reset(self) -> None:
-        self._next = 0.0

@@ -9,53 +9,20 @@ import logging
 import math
 import signal
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
+from mavlink_link import load_signing_key
 from mqtt_link import BrokerAddress, BrokerUrlError, FleetKey, FleetKeyError
+from policies.commands.options import integer, number
 from policies.io import OutputPathError, check_writable_file, dumps_finite
 from policies.world.scenario import ScenarioError, load
 from sitl_mock.autopilot import Autopilot, MockConfig, StartupError
 from sitl_mock.faults import FaultError, parse_schedule_entry
 from sitl_mock.flight import Px4Behaviour
-from sitl_mock.link import LinkAddress, load_signing_key
+from sitl_mock.link import LinkAddress
 from sitl_mock.params import px4_parameters
 
 EXIT_USAGE = 2
-
-
-def _number(low: float, high: float, *, low_open: bool = False) -> Callable[[str], Any]:
-    """A finite number in [low, high] ((low, high] with low_open): NaN never runs forever."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        above = value > low if low_open else value >= low
-        if not math.isfinite(value) or not above or value > high:
-            left = "(" if low_open else "["
-            raise argparse.ArgumentTypeError(
-                f"expected a finite number in {left}{low:g}, {high:g}], got {text}")
-        return value
-
-    parse.__name__ = "number"
-    return parse
-
-
-def _integer(low: int, high: int) -> Callable[[str], Any]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"expected an integer in {low}..{high}, got {text}")
-        return value
-
-    parse.__name__ = "integer"
-    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,21 +41,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink-key-file", type=Path, metavar="FILE",
                    help="sign every MAVLink message, refuse unsigned ones (64 hex digits; "
                         "docs/mavlink-signing.md)")
-    p.add_argument("--speedup", type=_number(0.0, 1000.0, low_open=True), default=1.0, metavar="K",
+    p.add_argument("--speedup", type=number(0.0, 1000.0, low_open=True), default=1.0, metavar="K",
                    help="world runs K× the wall clock, 0 < K ≤ 1000")
-    p.add_argument("--seed", type=_integer(0, 2**63 - 1), default=0,
+    p.add_argument("--seed", type=integer(0, 2**63 - 1), default=0,
                    help="seed of the IoT draws and charging times")
     p.add_argument("--log", type=Path, metavar="FILE", help="ground-truth JSON-lines log")
     p.add_argument("--fault", action="append", default=[], metavar="AT:KIND[:NAME=VALUE,...]",
                    help="schedule a fault at world time AT s, e.g. 30:link_drop:duration_s=5; repeatable")
-    p.add_argument("--control-port", type=_integer(0, 65535), metavar="PORT",
+    p.add_argument("--control-port", type=integer(0, 65535), metavar="PORT",
                    help="UDP JSON control channel on 127.0.0.1:PORT (0: any free port, printed)")
-    p.add_argument("--over-route-m", type=_number(0.0, 10_000.0), default=None,
+    p.add_argument("--over-route-m", type=number(0.0, 10_000.0), default=None,
                    help="cross-track distance within which the UAV hears the nodes (m; default: the "
                         "scenario's iot.radio_range_m)")
     p.add_argument("--start", choices=["station", "route"], default="station",
                    help="where the vehicle boots on the ground (home): the station or the first route corner")
-    p.add_argument("--duration", type=_number(0.0, 1e9, low_open=True), metavar="S",
+    p.add_argument("--duration", type=number(0.0, 1e9, low_open=True), metavar="S",
                    help="stop after S world seconds")
     p.add_argument("--local-origin", choices=["boot", "scenario"], default="boot",
                    help="LOCAL_POSITION_NED's origin: where the vehicle boots, as EKF2 sets it (default), "

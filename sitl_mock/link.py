@@ -18,14 +18,13 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 # MAVLINK20 must be set before pymavlink is imported.
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["COMPONENT_ID", "SYSTEM_ID", "Link", "LinkAddress", "load_signing_key", "mavlink"]
+__all__ = ["COMPONENT_ID", "SYSTEM_ID", "Link", "LinkAddress", "mavlink"]
 
 log = logging.getLogger(__name__)
 
@@ -55,22 +54,6 @@ class LinkAddress:
         if any(c.isspace() or not c.isprintable() for c in host) or len(host) > 253:
             raise ValueError(f"--connect {url!r}: {host!r} is not a host name or address")
         return cls(scheme == "udpin", host, int(port))
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """A MAVLink 2 signing key: a file of one line of 64 hex digits (32 bytes, PX4's key length)."""
-    where = Path(path)
-    try:
-        with where.open("rb") as f:
-            data = f.read(4097)
-        secret = bytes.fromhex(data.decode("ascii").strip())
-    except OSError as exc:
-        raise ValueError(f"--mavlink-key-file {where}: cannot read ({exc.strerror})") from None
-    except (UnicodeDecodeError, ValueError):
-        raise ValueError(f"--mavlink-key-file {where}: expected one line of 64 hex digits") from None
-    if len(secret) != 32:
-        raise ValueError(f"--mavlink-key-file {where}: expected 32 bytes (64 hex digits), got {len(secret)}")
-    return secret
 
 
 MessageHandler = Callable[["Link", Any], None]

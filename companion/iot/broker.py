@@ -1,7 +1,7 @@
 """What every MQTT client of the companion shares: the broker's address, the reconnect backoff, the client.
 
 The address (credentials and TLS included) is `mqtt_link.BrokerAddress`, the one the mock's nodes
-use too; docs/mqtt-security.md.
+use too (docs/mqtt-security.md); the backoff is `mqtt_link.Backoff`, the ground's too.
 
 The collector, the forwarder and the reporter each keep one connection of their own and reconnect it
 on their own, so that a broker outage seen by one never stalls the others or the flight.
@@ -12,37 +12,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import random
 from collections.abc import Awaitable, Callable, Coroutine
-from dataclasses import dataclass
 from typing import Any
 
 import aiomqtt
 
-from mqtt_link import BrokerAddress, BrokerUrlError
+from mqtt_link import Backoff, BrokerAddress, BrokerUrlError
 
 __all__ = ["Backoff", "BrokerAddress", "BrokerUrlError", "RunningTask", "make_client", "reconnecting",
            "settle", "until_disconnected"]
-
-@dataclass
-class Backoff:
-    """Exponential reconnect delays with jitter: first, first·2, … up to `longest` seconds."""
-
-    first: float = 0.2
-    longest: float = 5.0
-    _next: float = 0.0
-
-    def delay(self) -> float:
-        """The pause before the next attempt (and doubles the one after)."""
-        current = self._next or self.first
-        self._next = min(current * 2.0, self.longest)
-        # Jitter keeps several clients of one process from hammering a broker that comes back in step.
-        return current * random.uniform(0.8, 1.2)
-
-    def reset(self) -> None:
-        """After a connection that worked: the next outage starts again from `first`."""
-        self._next = 0.0
-
 
 def make_client(
     broker: BrokerAddress,

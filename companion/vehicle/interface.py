@@ -7,13 +7,17 @@ MAVSDK 4.
 
 from __future__ import annotations
 
+import logging
 import math
+import time
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from enum import Enum
 from typing import Protocol
 
 from companion.vehicle.anchor import Frame, Home
+
+log = logging.getLogger(__name__)
 
 
 class FlightMode(Enum):
@@ -74,6 +78,44 @@ class Telemetry:
     """Battery fraction drawn per autopilot second at the reported current (0 when unknown)."""
     battery_time_s: float = math.nan
     """The autopilot time the battery reading stands for (NaN: the snapshot's own time)."""
+
+
+@dataclass
+class TelemetryParts:
+    """What a link has heard so far, piece by piece as each message arrives; `snapshot` folds it into
+    one `Telemetry` (both links, MAVSDK's and pymavlink's, keep one of these)."""
+
+    time_s: float = math.nan
+    """The autopilot's clock of the newest position (LOCAL_POSITION_NED's time_boot_ms)."""
+    position: tuple[float, float, float, float, float, float] = (math.nan,) * 6
+    """x, y, z, vx, vy, vz in the autopilot's local frame."""
+    battery: tuple[float | None, float] = (None, 0.01)
+    """Fraction (None: unknown) and its resolution."""
+    battery_time_s: float = math.nan
+    """Autopilot time of the last battery reading."""
+    drain_per_s: float = 0.0
+    """Fraction per autopilot second, from the reported current."""
+    mode: FlightMode = FlightMode.UNKNOWN
+    armed: bool = False
+    in_air: bool = False
+
+    def snapshot(self, frame: Frame, previous: Telemetry | None) -> Telemetry:
+        """The snapshot now, positions in `frame`; a change of flight mode since `previous` is logged."""
+        n, e, d, vn, ve, vd = self.position
+        n, e = frame.to_scenario(n, e)
+        fraction, resolution = self.battery
+        snapshot = Telemetry(
+            autopilot_time_s=self.time_s,
+            north_m=n, east_m=e, down_m=d,
+            velocity_north_mps=vn, velocity_east_mps=ve, velocity_down_mps=vd,
+            battery_fraction=fraction, battery_resolution=resolution,
+            flight_mode=self.mode, armed=self.armed, in_air=self.in_air,
+            received_wall_s=time.monotonic(), battery_drain_per_s=self.drain_per_s,
+            battery_time_s=self.battery_time_s,
+        )
+        if previous is not None and previous.flight_mode != snapshot.flight_mode:
+            log.info("flight mode %s -> %s", previous.flight_mode.value, snapshot.flight_mode.value)
+        return snapshot
 
 
 COMMAND_ANSWER_S = 5.0

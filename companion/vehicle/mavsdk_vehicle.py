@@ -38,7 +38,14 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from companion.vehicle.anchor import Frame, Home
 from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode, Setpoint, Telemetry, VehicleError
+from companion.vehicle.interface import (
+    COMMAND_ANSWER_S,
+    FlightMode,
+    Setpoint,
+    Telemetry,
+    TelemetryParts,
+    VehicleError,
+)
 
 PX4_SYSTEM_ID = 1
 """PX4's MAV_SYS_ID default."""
@@ -93,17 +100,8 @@ class MavsdkVehicle:
         self._latest: Telemetry | None = None
         self._changed = asyncio.Event()
         self._capacity_mah: float | None = None
-        # The raw pieces the snapshot is folded from.
-        self._pos: tuple[float, float, float, float, float, float] = (math.nan,) * 6
-        self._time_s = math.nan
-        self._time_wall_s = math.nan  # monotonic time the newest position arrived
+        self._parts = TelemetryParts()  # the raw pieces the snapshot is folded from
         self.clock = AutopilotClock()  # stamps what comes without a time of its own (BATTERY_STATUS)
-        self._battery: tuple[float | None, float] = (None, 0.01)
-        self._battery_read_s = math.nan  # autopilot time of the last battery reading
-        self._drain_per_s = 0.0  # fraction per autopilot second, from the reported current
-        self._mode = FlightMode.UNKNOWN
-        self._armed = False
-        self._in_air = False
         self._blocking_calls: list[threading.Thread] = []  # see _in_daemon_thread
 
     # -- link ------------------------------------------------------------------------------------
@@ -172,10 +170,10 @@ class MavsdkVehicle:
         async for message in self._direct.subscribe_message("LOCAL_POSITION_NED"):
             try:
                 f = json.loads(message.fields_json)
-                self._time_s = float(f["time_boot_ms"]) / 1000.0
-                self._time_wall_s = time.monotonic()
-                self._pos = tuple(float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz"))  # type: ignore[assignment]
-                self.clock.observe(self._time_s, self._time_wall_s)
+                time_s = float(f["time_boot_ms"]) / 1000.0
+                x, y, z, vx, vy, vz = (float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz"))
+                self._parts.time_s, self._parts.position = time_s, (x, y, z, vx, vy, vz)
+                self.clock.observe(time_s, time.monotonic())
             except (ValueError, KeyError, TypeError):
                 log.warning("malformed LOCAL_POSITION_NED %r", message.fields_json)
                 continue
@@ -218,39 +216,25 @@ class MavsdkVehicle:
                          reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
         # Stamped on arrival, not with the newest position's time: the battery and the position of
         # one autopilot tick may arrive in either order, and a tick's drain is a tenth of a unit.
-        self._battery_read_s = self.clock.now() if self.clock.started else math.nan
-        self._drain_per_s = reading.drain_per_s
-        self._battery = (reading.fraction, reading.resolution)
+        self._parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
+        self._parts.drain_per_s = reading.drain_per_s
+        self._parts.battery = (reading.fraction, reading.resolution)
         self._publish()
 
     def _on_mode(self, mode: Any) -> None:
-        self._mode = _MODES.get(mode, FlightMode.OTHER)
+        self._parts.mode = _MODES.get(mode, FlightMode.OTHER)
         self._publish()
 
     def _on_armed(self, armed: bool) -> None:
-        self._armed = bool(armed)
+        self._parts.armed = bool(armed)
         self._publish()
 
     def _on_in_air(self, in_air: bool) -> None:
-        self._in_air = bool(in_air)
+        self._parts.in_air = bool(in_air)
         self._publish()
 
     def _publish(self) -> None:
-        n, e, d, vn, ve, vd = self._pos
-        n, e = self._frame.to_scenario(n, e)
-        fraction, resolution = self._battery
-        snapshot = Telemetry(
-            autopilot_time_s=self._time_s,
-            north_m=n, east_m=e, down_m=d,
-            velocity_north_mps=vn, velocity_east_mps=ve, velocity_down_mps=vd,
-            battery_fraction=fraction, battery_resolution=resolution,
-            flight_mode=self._mode, armed=self._armed, in_air=self._in_air,
-            received_wall_s=time.monotonic(), battery_drain_per_s=self._drain_per_s,
-            battery_time_s=self._battery_read_s,
-        )
-        if self._latest is not None and self._latest.flight_mode != snapshot.flight_mode:
-            log.info("flight mode %s -> %s", self._latest.flight_mode.value, snapshot.flight_mode.value)
-        self._latest = snapshot
+        self._latest = self._parts.snapshot(self._frame, self._latest)
         self._changed.set()
 
     async def wait_healthy(self, timeout_s: float = 30.0) -> None:

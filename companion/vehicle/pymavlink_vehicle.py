@@ -22,7 +22,6 @@ import os
 import threading
 import time
 from collections.abc import AsyncIterator
-from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -33,13 +32,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from companion.vehicle.anchor import Frame, Home
 from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode, Setpoint, Telemetry, VehicleError
+from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, TelemetryParts, VehicleError
 
 PX4_SYSTEM_ID = 1
 COMPANION_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 3
-assert COMMAND_TIMEOUT_S * COMMAND_RETRIES <= COMMAND_ANSWER_S  # the Vehicle's bound on a command
+"""Tries of a command, each `COMMAND_TIMEOUT_S` (MAVSDK's): within `interface.COMMAND_ANSWER_S`."""
 RESEND_S = 0.05
 """MAVSDK's offboard plugin re-sends the last setpoint every 50 ms (20 Hz)."""
 
@@ -54,27 +53,6 @@ _IN_AIR_STATES = {mavlink.MAV_LANDED_STATE_IN_AIR, mavlink.MAV_LANDED_STATE_TAKE
                   mavlink.MAV_LANDED_STATE_LANDING}
 _VELOCITY_MASK = 0b0000_1001_1100_0111  # ignore position, acceleration, yaw rate
 _POSITION_MASK = 0b0000_1001_1111_1000  # ignore velocity, acceleration, yaw rate
-
-
-class SigningKeyError(ValueError):
-    """A MAVLink signing key file that cannot be used; the message names it and why."""
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """The 32-byte key of a key file as the mock takes it: one line of 64 hex digits."""
-    where = Path(path)
-    try:
-        with where.open("rb") as f:
-            data = f.read(4097)
-        secret = bytes.fromhex(data.decode("ascii").strip())
-    except OSError as exc:
-        raise SigningKeyError(f"--mavlink-key-file {where}: cannot read ({exc.strerror})") from None
-    except (UnicodeDecodeError, ValueError):
-        raise SigningKeyError(f"--mavlink-key-file {where}: expected one line of 64 hex digits") from None
-    if len(secret) != 32:
-        raise SigningKeyError(f"--mavlink-key-file {where}: expected 32 bytes (64 hex digits), "
-                              f"got {len(secret)}")
-    return secret
 
 
 def pymavlink_url(url: str) -> tuple[str, int]:
@@ -121,15 +99,8 @@ class PymavlinkVehicle:
         self._params: dict[str, asyncio.Future[float]] = {}
         self._capacity_mah: float | None = None
         self._battery_source = ""
-        self._pos: tuple[float, float, float, float, float, float] = (math.nan,) * 6
-        self._time_s = math.nan
+        self._parts = TelemetryParts()  # the raw pieces the snapshot is folded from
         self.clock = AutopilotClock()
-        self._battery: tuple[float | None, float] = (None, 0.01)
-        self._battery_read_s = math.nan
-        self._drain_per_s = 0.0
-        self._mode = FlightMode.UNKNOWN
-        self._armed = False
-        self._in_air = False
         self._prearm_ok = False
         self._setpoint: Any = None  # the last setpoint message, re-sent while offboard
         self._setpoint_sent_s = 0.0
@@ -241,8 +212,8 @@ class PymavlinkVehicle:
             # as MAVSDK's offboard plugin does.
             self._was_offboard = False
             self._setpoint = None
-        if (mode, armed) != (self._mode, self._armed):
-            self._mode, self._armed = mode, armed
+        if (mode, armed) != (self._parts.mode, self._parts.armed):
+            self._parts.mode, self._parts.armed = mode, armed
             self._publish()
 
     def _on_extended_sys_state(self, msg: Any, _compid: int) -> None:
@@ -252,8 +223,8 @@ class PymavlinkVehicle:
             in_air = False
         else:
             return
-        if in_air != self._in_air:
-            self._in_air = in_air
+        if in_air != self._parts.in_air:
+            self._parts.in_air = in_air
             self._publish()
 
     def _on_sys_status(self, msg: Any, _compid: int) -> None:
@@ -262,9 +233,10 @@ class PymavlinkVehicle:
             msg.onboard_control_sensors_health & prearm)
 
     def _on_local_position_ned(self, msg: Any, _compid: int) -> None:
-        self._time_s = float(msg.time_boot_ms) / 1000.0
-        self._pos = (float(msg.x), float(msg.y), float(msg.z), float(msg.vx), float(msg.vy), float(msg.vz))
-        self.clock.observe(self._time_s, time.monotonic())
+        self._parts.time_s = float(msg.time_boot_ms) / 1000.0
+        self._parts.position = (float(msg.x), float(msg.y), float(msg.z), float(msg.vx), float(msg.vy),
+                                float(msg.vz))
+        self.clock.observe(self._parts.time_s, time.monotonic())
         self._publish()
 
     def _on_home_position(self, msg: Any, _compid: int) -> None:
@@ -284,9 +256,9 @@ class PymavlinkVehicle:
             else:
                 log.info("battery read from %s", "the mAh count" if reading.source == "capacity" else
                          reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
-        self._battery_read_s = self.clock.now() if self.clock.started else math.nan
-        self._drain_per_s = reading.drain_per_s
-        self._battery = (reading.fraction, reading.resolution)
+        self._parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
+        self._parts.drain_per_s = reading.drain_per_s
+        self._parts.battery = (reading.fraction, reading.resolution)
         self._publish()
 
     def _on_command_ack(self, msg: Any, _compid: int) -> None:
@@ -304,21 +276,7 @@ class PymavlinkVehicle:
         log.info("autopilot: %s", msg.text)
 
     def _publish(self) -> None:
-        n, e, d, vn, ve, vd = self._pos
-        n, e = self._frame.to_scenario(n, e)
-        fraction, resolution = self._battery
-        snapshot = Telemetry(
-            autopilot_time_s=self._time_s,
-            north_m=n, east_m=e, down_m=d,
-            velocity_north_mps=vn, velocity_east_mps=ve, velocity_down_mps=vd,
-            battery_fraction=fraction, battery_resolution=resolution,
-            flight_mode=self._mode, armed=self._armed, in_air=self._in_air,
-            received_wall_s=time.monotonic(), battery_drain_per_s=self._drain_per_s,
-            battery_time_s=self._battery_read_s,
-        )
-        if self._latest is not None and self._latest.flight_mode != snapshot.flight_mode:
-            log.info("flight mode %s -> %s", self._latest.flight_mode.value, snapshot.flight_mode.value)
-        self._latest = snapshot
+        self._latest = self._parts.snapshot(self._frame, self._latest)
         self._changed.set()
 
     async def home(self, timeout_s: float = 15.0) -> Home:
@@ -402,7 +360,7 @@ class PymavlinkVehicle:
 
     async def _set_mode(self, main: int, sub: int, what: str) -> None:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self._armed:
+        if self._parts.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         await self._command_long(mavlink.MAV_CMD_DO_SET_MODE, what, base, main, sub)
 

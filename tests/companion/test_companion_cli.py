@@ -132,3 +132,14 @@ def test_the_demos_bad_options_end_in_one_error_line(tmp_path: Path,
         err = capsys.readouterr().err
         errors = [line for line in err.splitlines() if "error:" in line]
         assert len(errors) == 1 and message in errors[0], (extra, err)
+
+
+def test_a_flight_over_mavsdk_does_not_import_pymavlink() -> None:
+    """pymavlink is for the signed link only (`--mavlink-key-file`): bench/companion_startup.py."""
+    import subprocess
+    import sys
+
+    code = ("import sys, companion.cli, companion.run, companion.vehicle; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pymavlink'))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"

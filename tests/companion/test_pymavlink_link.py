@@ -1,13 +1,11 @@
-"""The pure parts of the pymavlink link: PX4's custom_mode, the URL, the key file."""
+"""The pure parts of the pymavlink link: PX4's custom_mode, the URL (the key file: tests/mavlink_link)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from companion.vehicle.interface import FlightMode
-from companion.vehicle.pymavlink_vehicle import SigningKeyError, flight_mode, load_signing_key, pymavlink_url
+from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode
+from companion.vehicle.pymavlink_vehicle import COMMAND_RETRIES, COMMAND_TIMEOUT_S, flight_mode, pymavlink_url
 
 
 def px4(main: int, sub: int = 0) -> int:
@@ -37,10 +35,5 @@ def test_mavsdk_urls_become_pymavlink_devices(url: str, device: tuple[str, int])
     assert pymavlink_url(url) == device
 
 
-def test_the_key_file_is_the_mocks_format(tmp_path: Path) -> None:
-    key = tmp_path / "k"
-    key.write_text("00ff" * 16 + "\n")
-    assert load_signing_key(key) == bytes.fromhex("00ff" * 16)
-    key.write_text("00ff" * 8)
-    with pytest.raises(SigningKeyError, match="got 16"):
-        load_signing_key(key)
+def test_a_command_gives_up_within_the_vehicles_bound() -> None:
+    assert COMMAND_RETRIES * COMMAND_TIMEOUT_S <= COMMAND_ANSWER_S

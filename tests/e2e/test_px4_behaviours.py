@@ -11,6 +11,7 @@ import struct
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any, TypeAlias
 
 import pytest
 from companion_process import CompanionProcess, wait_until
@@ -37,6 +38,24 @@ def start_mock(factory: Callable[..., MockAutopilot], links: list[int], *, speed
                faults: list[str] | None = None) -> MockAutopilot:
     return factory(connect=[f"udpout://127.0.0.1:{p}" for p in links], scenario="tiny", speedup=speedup,
                    seed=seed, extra=PX4 + (extra or []), faults=faults)
+
+
+Flight: TypeAlias = Callable[..., tuple[CompanionProcess, MockAutopilot]]
+
+
+@pytest.fixture
+def fly(mock_autopilot_factory: Callable[..., MockAutopilot],
+        companion_factory: Callable[..., CompanionProcess], tiny_policy: Path) -> Flight:
+    """`fly(args, also=(ports,), **mock)`: a companion flying `tiny_policy` (`args` added to its command
+    line) on a free port, then the PX4-like mock (`start_mock(**mock)`) sending to it and to the ports
+    in `also` (other ground stations)."""
+    def start(args: list[str] | None = None, *, also: tuple[int, ...] = (),
+              **mock: Any) -> tuple[CompanionProcess, MockAutopilot]:
+        port = free_port()
+        companion = companion_factory(port, tiny_policy, extra=args)
+        return companion, start_mock(mock_autopilot_factory, [port, *also], **mock)
+
+    return start
 
 
 def command_modes(mock: MockAutopilot, after_t: float) -> list[str]:
@@ -68,13 +87,8 @@ def ground_station() -> Iterator[tuple[int, GroundStation]]:
     gcs.close()
 
 
-def test_two_battery_cycles_with_px4s_mode_after_disarm_frame_and_battery(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_port()
-    companion = companion_factory(port, tiny_policy, extra=["--charges", "2"])
-    mock = start_mock(mock_autopilot_factory, [port], seed=3)
+def test_two_battery_cycles_with_px4s_mode_after_disarm_frame_and_battery(fly: Flight) -> None:
+    companion, mock = fly(["--charges", "2"], seed=3)
     assert companion.wait(timeout=60) == 0, companion.stderr()[-3000:]
     assert companion.summary()["outcome"] == "done"
     assert len(mock.events("battery_swapped")) == 2
@@ -92,26 +106,18 @@ def test_two_battery_cycles_with_px4s_mode_after_disarm_frame_and_battery(
     assert "battery read from battery_remaining" in companion.stderr()  # BAT1_CAPACITY -1
 
 
-def test_home_away_from_the_station_is_refused_before_arming(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_port()
-    companion = companion_factory(port, tiny_policy)
-    mock = start_mock(mock_autopilot_factory, [port], extra=["--start", "route"])
+def test_home_away_from_the_station_is_refused_before_arming(fly: Flight) -> None:
+    companion, mock = fly(extra=["--start", "route"])
     assert companion.wait(timeout=30) == 3
     assert "refusing to fly" in companion.stderr() and "from the station" in companion.stderr()
     assert mock.events("armed") == []
 
 
 def test_a_force_disarm_from_another_ground_station_stops_the_companion(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path, ground_station: tuple[int, GroundStation],
+    fly: Flight, ground_station: tuple[int, GroundStation],
 ) -> None:
     gcs_port, gcs = ground_station
-    port = free_port()
-    companion = companion_factory(port, tiny_policy)
-    mock = start_mock(mock_autopilot_factory, [port, gcs_port], seed=5)
+    companion, mock = fly(also=(gcs_port,), seed=5)
     wait_until(gcs.heard, timeout=10, what="the mock's heartbeat at the ground station")
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     gcs.force_disarm()
@@ -130,13 +136,8 @@ def test_a_force_disarm_from_another_ground_station_stops_the_companion(
     assert command_modes(mock, disarmed_t) == []
 
 
-def test_sigterm_during_the_autopilots_land_leaves_it_landing(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_port()
-    companion = companion_factory(port, tiny_policy)
-    mock = start_mock(mock_autopilot_factory, [port], speedup=2.0, seed=2)
+def test_sigterm_during_the_autopilots_land_leaves_it_landing(fly: Flight) -> None:
+    companion, mock = fly(speedup=2.0, seed=2)
 
     def landing_in_the_air() -> bool:
         s = mock.status()
@@ -151,13 +152,8 @@ def test_sigterm_during_the_autopilots_land_leaves_it_landing(
     assert mock.events("landed")
 
 
-def test_a_battery_claiming_full_in_flight_is_not_believed(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_port()
-    companion = companion_factory(port, tiny_policy, extra=["--charges", "1"])
-    mock = start_mock(mock_autopilot_factory, [port], seed=6)
+def test_a_battery_claiming_full_in_flight_is_not_believed(fly: Flight) -> None:
+    companion, mock = fly(["--charges", "1"], seed=6)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "battery_misreport", "to": 1.0, "duration_s": 6.0})["ok"]
@@ -203,13 +199,8 @@ def test_a_rogue_system_heartbeating_first_does_not_take_the_link(
         sender.join()
 
 
-def test_offboard_after_a_second_of_setpoints_and_a_refused_switch_asked_again(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_port()
-    companion = companion_factory(port, tiny_policy, extra=["--slots", "2"])
-    mock = start_mock(mock_autopilot_factory, [port], faults=["0:refuse_offboard:times=2"])
+def test_offboard_after_a_second_of_setpoints_and_a_refused_switch_asked_again(fly: Flight) -> None:
+    companion, mock = fly(["--slots", "2"], faults=["0:refuse_offboard:times=2"])
     assert companion.wait(timeout=40) == 0, companion.stderr()[-3000:]
     refused = [e for e in mock.events("command_refused") if "OFFBOARD" in e["text"]]
     assert len(refused) == 2
@@ -218,14 +209,9 @@ def test_offboard_after_a_second_of_setpoints_and_a_refused_switch_asked_again(
     assert len(companion.route_slots()) == 2
 
 
-def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_lets_it(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path,
-) -> None:
-    port = free_port()
-    companion = companion_factory(port, tiny_policy)
+def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_lets_it(fly: Flight) -> None:
     # PX4's own 1 s COM_OF_LOSS_T (world time), so that the 2 s link drop below trips the failsafe.
-    mock = start_mock(mock_autopilot_factory, [port], seed=8, extra=["--param", "COM_OF_LOSS_T=1"])
+    companion, mock = fly(seed=8, extra=["--param", "COM_OF_LOSS_T=1"])
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]  # > COM_OF_LOSS_T: the failsafe
     assert companion.wait(timeout=20) == 4
@@ -235,15 +221,10 @@ def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_let
     assert command_modes(mock, lost[0]["t"]) == []
 
 
-def test_px4s_battery_failsafe_is_let_be(
-    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
-    tiny_policy: Path, ground_station: tuple[int, GroundStation],
-) -> None:
+def test_px4s_battery_failsafe_is_let_be(fly: Flight, ground_station: tuple[int, GroundStation]) -> None:
     """COM_LOW_BAT_ACT 3: at BAT_CRIT_THR PX4 returns, at BAT_EMERGEN_THR it lands; the companion lets go."""
     gcs_port, gcs = ground_station
-    port = free_port()
-    companion = companion_factory(port, tiny_policy)
-    mock = start_mock(mock_autopilot_factory, [port, gcs_port], seed=12)
+    companion, mock = fly(also=(gcs_port,), seed=12)
     wait_until(gcs.heard, timeout=10, what="the mock's heartbeat at the ground station")
     gcs.conn.mav.param_set_send(1, 1, b"COM_LOW_BAT_ACT", struct.unpack("<f", struct.pack("<i", 3))[0],
                                 M.MAV_PARAM_TYPE_INT32)
