@@ -22,9 +22,12 @@ from companion.vehicle.interface import COMMAND_ANSWER_S
 
 pytestmark = pytest.mark.e2e
 
-SPEEDUP = 5.0
+SPEEDUP = 2.0
+SEED = 7
+"""Its first swap takes 19 slots (`sitl_mock.station`, common random numbers): 9.5 s of wall time
+docked, for the test to see the docking and kill the mock before the swap."""
 EXIT_BOUND_S = COMMAND_ANSWER_S + 5.0
-"""One command's bound (a hand back in HOLD) and the MQTT services' drains (measured: under 1 s)."""
+"""One command's bound (a hand back in HOLD) and the MQTT services' drains (measured: 0.7–1.2 s in all)."""
 
 
 def test_sigterm_docked_for_a_swap_with_the_autopilot_gone_exits_in_bounded_time_keeping_every_packet(
@@ -35,7 +38,7 @@ def test_sigterm_docked_for_a_swap_with_the_autopilot_gone_exits_in_bounded_time
     ground = MqttListener(mosquitto.url, "fastorslow/uav/swap/#")
     companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--uav-id", "swap"])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=3, mqtt=mosquitto.url)
+                                  seed=SEED, mqtt=mosquitto.url)
     try:
         wait_until(lambda: any(e.get("kind") == "return_to_charge" and e.get("phase") == "charging"
                                for e in ground.on("event")), 60, "the companion docked for a swap")
@@ -54,6 +57,7 @@ def test_sigterm_docked_for_a_swap_with_the_autopilot_gone_exits_in_bounded_time
     assert mock.process is not None
     mock.process.kill()
     mock.process.wait()
+    assert mock.events("battery_swapped") == []  # killed docked, waiting for the swap
     wait_until(lambda: "Heartbeats from system 1 timed out" in companion.stderr(), 30,
                "the companion's link to notice the autopilot is gone")
 
