@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/d3ql_speed.py [--scenario paper] [--steps 50000] [--runs 5]
                                          [--objectives discounted average] [--world flight|paper]
-                                         [--set KEY=VALUE ...]
+                                         [--set KEY=VALUE ...] [--gradient-steps]
 
 Each run trains D3QL with its defaults (one torch thread, `D3QLConfig.torch_threads`) for `--steps`
 environment steps from seed 0 and times the training loop (`TrainResult.seconds`: simulation,
@@ -10,6 +10,11 @@ action selection, replay and gradient steps; not the exact evaluation). Printed 
 run's env steps/s, the median and the run's gradient steps per environment step, so a speed is
 always read beside how much learning it buys. The goal of issue 14 is ≥ 5,000 env steps/s in both
 modes. The machine is shared: run it with `nice -n 10` and read the median, not the best run.
+
+`--gradient-steps` also times one gradient step of D3QL (a batch of `batch_size`, the network of
+`hidden`) both ways, in alternating blocks of 100 so that the machine's load falls on both alike:
+the hand-written backward pass `set_squared_td_gradients` against `loss.backward()`, each
+followed by the same gradient clipping and Adam step.
 """
 
 from __future__ import annotations
@@ -18,6 +23,9 @@ import argparse
 import ast
 import statistics
 import time
+
+import torch
+from torch import nn
 
 from policies.learn import d3ql
 from policies.world.model import DEFAULT_WORLD
@@ -36,6 +44,8 @@ def main() -> None:
                         default=["discounted", "average"])
     parser.add_argument("--world", choices=["flight", "paper"], default=DEFAULT_WORLD)
     parser.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--gradient-steps", action="store_true",
+                        help="also time one gradient step, hand-written backward against autograd")
     args = parser.parse_args()
     scenario = load(args.scenario)
     overrides = {k: ast.literal_eval(v) for k, v in (item.split("=", 1) for item in args.set)}
@@ -56,6 +66,51 @@ def main() -> None:
               + " ".join(f"{s:,.0f}" for s in speeds)
               + f"; {updates} gradient step(s) of {batch} per {config.n_envs} env steps "
               f"({updates * batch / config.n_envs:g} sampled transitions per env step)", flush=True)
+    if args.gradient_steps:
+        time_gradient_steps(d3ql.D3QLConfig().with_overrides(**overrides), scenario.A)
+
+
+def time_gradient_steps(config: d3ql.D3QLConfig, n_actions: int, blocks: int = 15,
+                        per_block: int = 100) -> None:
+    """Median ms per gradient step, hand-written backward and autograd, in alternating blocks."""
+    d3ql.seed_everything(0, config.torch_threads)
+    online = d3ql.DuelingQNetwork(n_actions, config.hidden)
+    target = d3ql.DuelingQNetwork(n_actions, config.hidden)
+    optimizer = torch.optim.Adam(online.parameters(), lr=config.learning_rate, fused=True)
+    b = config.batch_size
+    s, s_next = torch.rand(b, 3) * 2 - 1, torch.rand(b, 3) * 2 - 1
+    a, r = torch.randint(0, n_actions, (b,)), torch.randn(b)
+    discount, span = torch.full((b,), 0.99), torch.ones(b)
+
+    def target_values() -> torch.Tensor:
+        return d3ql.double_q_target(r, discount, span, d3ql.functional_q(online.layers(), s_next)[0],
+                                    d3ql.functional_q(target.layers(), s_next)[0], 0.1)
+
+    def hand_written() -> None:
+        with torch.no_grad():
+            d3ql.set_squared_td_gradients(online, s, a, target_values())
+        nn.utils.clip_grad_norm_(online.parameters(), config.grad_clip)
+        optimizer.step()
+
+    def autograd() -> None:
+        with torch.no_grad():
+            y = target_values()
+        loss = ((y - online(s).gather(1, a.unsqueeze(1)).squeeze(1)) ** 2).mean()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(online.parameters(), config.grad_clip)
+        optimizer.step()
+
+    ways = {"hand-written backward": hand_written, "autograd backward": autograd}
+    times: dict[str, list[float]] = {name: [] for name in ways}
+    for _ in range(blocks):
+        for name, step in ways.items():
+            started = time.perf_counter()
+            for _ in range(per_block):
+                step()
+            times[name].append((time.perf_counter() - started) / per_block * 1e3)
+    print(f"one gradient step (batch {b}, hidden {config.hidden}), median of {blocks} blocks of {per_block}: "
+          + ", ".join(f"{name} {statistics.median(t):.3f} ms" for name, t in times.items()))
 
 
 if __name__ == "__main__":

@@ -103,7 +103,7 @@ def main() -> None:
     if overrides:
         print(f"D3QLConfig overrides: {overrides}")
     if args.ceilings:
-        gamma = d3ql.D3QLConfig().average_gamma
+        gamma = d3ql.D3QLConfig().with_overrides(**overrides).average_gamma
         for sc in worlds:
             model = Model(sc, args.world)
             best_gain = solve_average(model).gain
