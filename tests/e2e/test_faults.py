@@ -19,6 +19,12 @@ from companion.ports import free_port
 pytestmark = pytest.mark.e2e
 
 SPEEDUP = 5.0
+# Tiny's battery affords three or four slots on the route, and a fault meant for them is sent once
+# the test has seen the companion fly there: at speedup 5 those slots last 0.2 s of wall time each,
+# less than a loaded machine may take to poll the mock and send the fault (which then fell on the
+# depleted slot, or after it: the link dropped while the companion flew home, and it ended at the
+# failsafe's POSCTL as a takeover). In real time the route's slots leave it seconds.
+ROUTE_FAULT_SPEEDUP = 1.0
 
 
 def test_a_link_drop_and_a_broker_outage_lose_no_packet(
@@ -107,13 +113,13 @@ def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
 ) -> None:
     port = free_port()
     companion = companion_factory(port, tiny_policy, extra=["--slots", "9"])
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=9)
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
+                                  speedup=ROUTE_FAULT_SPEEDUP, seed=9)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
     # Blind while flying slots on the route (not while charging, when no slot is decided).
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "battery_unknown", "duration_s": 3.0})["ok"]
-    assert companion.wait(timeout=30) == 0, companion.stderr()[-2000:]
+    assert companion.wait(timeout=60) == 0, companion.stderr()[-2000:]
     truth = {r["slot"]: r for r in mock.truth("slot")}
     blind = [r for r in companion.slots() if "battery_unknown" in r["faults"]]
     assert len(blind) >= 2
@@ -129,11 +135,11 @@ def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
 ) -> None:
     port = free_port()
     companion = companion_factory(port, tiny_policy)
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=11)
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
+                                  speedup=ROUTE_FAULT_SPEEDUP, seed=11)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    # Silence, while the companion flies its slots in OFFBOARD, for 30 s of world time (6 s of wall
-    # time): MAVSDK calls the link lost after 3 s.
+    # Silence, while the companion flies its slots in OFFBOARD, for 30 s: MAVSDK calls the link lost
+    # after 3 s, and the companion gives up after three slots without a state.
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 30.0})["ok"]
     assert companion.wait(timeout=20) == 3
