@@ -14,15 +14,16 @@ from typing import Any
 
 
 class CompanionProcess:
-    def __init__(self, directory: Path, port: int, policy: Path, *, scenario: str = "tiny",
-                 mqtt: str | None = None, extra: list[str] | None = None) -> None:
+    def __init__(self, directory: Path, port: int, policy: Path | None, *, scenario: str = "tiny",
+                 mqtt: str | None = None, extra: list[str] | None = None, store: Path | None = None) -> None:
+        """`policy` None: none given (`--adapt` flies its own); `store`: another flight's, to go on from."""
         self.slot_log = directory / "slots.jsonl"
-        self.store = directory / "packets.sqlite"
+        self.store = store or directory / "packets.sqlite"
         self.stdout_path = directory / "companion.stdout"
         self.stderr_path = directory / "companion.stderr"
         self.args = [sys.executable, "-m", "companion", "fly", "--connect", f"udpin://0.0.0.0:{port}",
-                     "--scenario", scenario, "--policy", str(policy), "--slot-log", str(self.slot_log),
-                     "--store", str(self.store), "--json", *(extra or [])]
+                     "--scenario", scenario, *(["--policy", str(policy)] if policy is not None else []),
+                     "--slot-log", str(self.slot_log), "--store", str(self.store), "--json", *(extra or [])]
         if mqtt is not None:
             self.args += ["--mqtt", mqtt]
         with self.stdout_path.open("wb") as out, self.stderr_path.open("wb") as err:

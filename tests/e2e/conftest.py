@@ -35,7 +35,7 @@ def tiny_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def companion_factory(tmp_path: Path) -> Iterator[Callable[..., CompanionProcess]]:
     started: list[CompanionProcess] = []
 
-    def start(port: int, policy: Path, **kwargs: Any) -> CompanionProcess:
+    def start(port: int, policy: Path | None, **kwargs: Any) -> CompanionProcess:
         directory = tmp_path / f"companion-{len(started)}"
         directory.mkdir()
         companion = CompanionProcess(directory, port, policy, **kwargs)
