@@ -38,6 +38,8 @@ JUMP_MARGIN_M = 2.0
 JUMPS_BELIEVED_AFTER = 3
 PLAUSIBLE_SLACK_UNITS = 2
 """Energy units a battery reading may exceed the model's prediction by, in the air, and be believed."""
+ENERGY_TOLERANCE_UNITS = 1
+"""How far (units) a battery reading may stray from the model's prediction and the prediction stand."""
 CARRY_LIMIT_S = 1.0
 """A reading is carried forward (or back) to another time only within this many autopilot seconds."""
 
@@ -109,12 +111,21 @@ def carried_to(t: Telemetry | None, autopilot_s: float) -> Telemetry | None:
 
 
 def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, predicted: int | None) -> int:
-    """e from the battery fraction; where the reading's resolution leaves two values possible, the
-    one nearest to the model's prediction (a battery read in 1 % steps cannot tell 0.67 % units apart)."""
+    """e from the battery fraction, settled by the model's prediction.
+
+    The model's e stands for a true energy anywhere in [e, e + 1): a battery that sits a hair below a
+    unit boundary (the climb after a swap, the guidance's small speed corrections) reads one unit
+    under a model that is right, and the table would be asked at a state the model never reaches.
+    So the prediction stands while the reading, within its resolution, is at most
+    `ENERGY_TOLERANCE_UNITS` away from it; further away, the reading wins (the value nearest the
+    prediction that its resolution allows).
+    """
     lowest = energy_units(scenario, fraction - resolution)
     highest = energy_units(scenario, fraction + resolution)
     if predicted is None:
         return energy_units(scenario, fraction)
+    if lowest - ENERGY_TOLERANCE_UNITS <= predicted <= highest + ENERGY_TOLERANCE_UNITS:
+        return predicted
     return min(max(predicted, lowest), highest)
 
 

@@ -98,10 +98,11 @@ def test_a_battery_that_rises_in_flight_is_not_believed_on_the_ground_it_is() ->
     reading = mapper.read(full, wall_now_s=full.received_wall_s)
     assert reading.state is not None and reading.state.energy == 3
     assert TelemetryFault.BATTERY_IMPLAUSIBLE in reading.faults
-    # Within the slack it is believed (a reading a unit above the prediction).
+    # Within the slack it is believed (a reading two units above the prediction: one above is within
+    # the reading's tolerance, and the prediction would stand).
     near = builders.telemetry(north_m=2.5, east_m=0.0, in_air=True, battery_resolution=1e-4,
-                              battery_fraction=TINY.flight.battery_reserve + 4.5 * u)
-    assert mapper.read(near, wall_now_s=near.received_wall_s).state.energy == 4  # type: ignore[union-attr]
+                              battery_fraction=TINY.flight.battery_reserve + 5.5 * u)
+    assert mapper.read(near, wall_now_s=near.received_wall_s).state.energy == 5  # type: ignore[union-attr]
     # On the ground a swap raises it.
     landed = builders.telemetry(north_m=2.5, east_m=0.0, battery_fraction=1.0, battery_resolution=0.01,
                                 in_air=False)

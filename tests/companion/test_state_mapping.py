@@ -59,6 +59,18 @@ def test_a_coarse_battery_reading_is_settled_by_the_prediction() -> None:
     assert energy_from_battery(paper, reading, 0.01, predicted=90) < 90
 
 
+def test_a_battery_a_hair_below_a_unit_boundary_keeps_the_models_energy() -> None:
+    paper = load("paper")
+    unit = battery_fraction_per_unit(paper)
+    fine = 1e-5  # a battery read in mAh: no ambiguity of its own
+    just_below = 0.2 + 69.98 * unit  # the model says 70: true energy anywhere in [70, 71)
+    assert energy_from_battery(paper, just_below, fine, predicted=None) == 69
+    assert energy_from_battery(paper, just_below, fine, predicted=70) == 70
+    # Two units away the model is wrong, and the battery is believed.
+    assert energy_from_battery(paper, 0.2 + 67.5 * unit, fine, predicted=70) == 67
+    assert energy_from_battery(paper, 0.2 + 72.5 * unit, fine, predicted=70) == 72
+
+
 @pytest.mark.parametrize("field", ["north_m", "east_m", "autopilot_time_s"])
 def test_not_finite_telemetry_gives_no_state(field: str) -> None:
     reading = StateMapper(TINY).read(replace(telemetry(2.5, 0.0), **{field: math.nan}), wall_now_s=100.0)
