@@ -252,13 +252,15 @@ class Mission:
     def _pre_roll(self, k: int) -> None:
         """Waiting on the route for slot k: hold the location's centre, but take the first slot's speed
         up ahead of time (as between slots), so that it is flown at its speed from its start."""
+        self._earlier = []  # hovering on the point
         reading = self.mapper.read(self.vehicle.latest(), time.monotonic())
         if reading.state is None or reading.state.energy == 0 or reading.faults:
+            log.info("slot %d: no speed-up ahead of the slot (state %s, faults %s)", k, reading.state,
+                     sorted(f.name.lower() for f in reading.faults))
             return
         state = reading.state
         self._slot_boundary(k)
         level = self.policy.speed_level(state.global_location, state.energy)
-        self._earlier = []  # hovering on the point
         later = self._planned_speeds(state.global_location, state.energy, level)
         self._steer_slot(k - 1, state, speed=0.0, ahead=[self.scenario.uav.speeds_mps[level], *later])
 

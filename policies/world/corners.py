@@ -9,10 +9,11 @@ route; the nodes are heard within `iot.radio_range_m` of it. So the corner's spe
 
 (90° at the mock's 5 m/s² planned at 80 %, 3 m: 6.4 m/s), and a slot may fly level `a` from location
 g only if the vehicle can still brake from v_a to v_c before every corner ahead, starting at the
-slot's end:
+slot's end, and reach it accelerating out of every corner behind:
 
     v_a ≤ v_c                        for a corner inside the slot (start, end],
-    v_a² ≤ v_c² + 2·a·(s_c − end)    for a corner at s_c beyond it.
+    v_a² ≤ v_c² + 2·a·(s_c − end)    for a corner at s_c beyond it,
+    v_a² ≤ v_c² + 2·a·(start − s_c)  for a corner at s_c behind it (speeding up out of the turn).
 
 `flown_levels(scenario)[g][a]` is the level flown at g when the policy says `a`: `a` if it passes, else
 the fastest slower level that passes, else the slowest (what the vehicle flies through a corner too
@@ -79,11 +80,12 @@ def _passes(scenario: Scenario, route_length_m: float, cs: tuple[Corner, ...], g
     accel = PLAN_ACCELERATION_FRACTION * scenario.vehicle.acceleration_mps2
     for c in cs:
         ahead = (c.along_m - start) % route_length_m  # in [0, length of the route)
-        if ahead == 0.0:
-            continue  # the corner is where the slot starts: the slot before turned it
+        behind = route_length_m - ahead if ahead > 0.0 else 0.0
         beyond = ahead - length
-        limit_sq = c.speed_mps**2 + 2.0 * accel * max(beyond, 0.0)
-        if v * v > limit_sq:
+        # Braking for the corner ahead from the slot's end, or accelerating out of the one behind
+        # from its start (the change of speed is flown as a ramp across the slot's start).
+        room = min(max(beyond, 0.0) if ahead > 0.0 else math.inf, behind)
+        if v * v > c.speed_mps**2 + 2.0 * accel * room:
             return False
     return True
 

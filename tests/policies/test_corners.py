@@ -49,13 +49,15 @@ def test_the_fast_levels_are_flown_only_where_the_vehicle_can_brake_for_the_next
             # The level flown brakes to the corner's speed in time (or is the slowest level).
             if flown[g, level] != 0:
                 room = side - end
-                assert v * v <= v_c**2 + 2 * a * max(room, 0.0) + 1e-9
+                assert v * v <= v_c**2 + 2 * a * max(room, 0.0) + 1e-9  # braking for the next corner
+                assert v * v <= v_c**2 + 2 * a * start + 1e-9  # speeding up out of the last one
                 assert end <= side or v <= v_c
             assert speeds[flown[g, level]] <= speeds[level]
-    # The slowest level is always flown as asked, and the fastest somewhere but not everywhere.
+    # The slowest level is always flown as asked; 10 m/s mid-side; 15 m/s nowhere on 60 m sides
+    # (braking from 15 to 6.4 m/s takes 23 m, speeding up again as much).
     assert (flown[:, 0] == 0).all()
-    top = flown[:, sc.A - 1]
-    assert (top == sc.A - 1).any() and (top < sc.A - 1).any()
+    assert (flown[:, 1] == 1).any() and (flown[:, 1] == 0).any()
+    assert (flown[:, 2] < 2).all()
 
 
 def test_the_flight_world_flies_the_capped_level_and_the_paper_world_the_level_asked() -> None:
