@@ -139,17 +139,27 @@ class JumpGuard:
     def __init__(self, scenario: Scenario) -> None:
         self.max_speed = max(scenario.uav.speeds_mps)
         self._last: tuple[float, float, float] | None = None  # time, north, east
+        self._implausible = 0
         self.jumped = False
+        """Believed: JUMPS_BELIEVED_AFTER positions in a row out of reach of the last plausible one."""
 
     def plausible(self, t: Telemetry) -> bool:
         if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
             return False
         if self._last is not None:
             t0, n0, e0 = self._last
+            if t.autopilot_time_s < t0:
+                # Older than the last one judged (a link delivering late under load): it says
+                # nothing about a jump, and the newer position already steers.
+                return True
             moved = math.hypot(t.north_m - n0, t.east_m - e0)
             if moved > jump_reach_m(self.max_speed, t.autopilot_time_s - t0):
-                self.jumped = True
+                # One outlier is hovered through; a position that stays away is a jump (as the
+                # slot reading believes one after JUMPS_BELIEVED_AFTER in a row).
+                self._implausible += 1
+                self.jumped = self.jumped or self._implausible >= JUMPS_BELIEVED_AFTER
                 return False
+        self._implausible = 0
         self._last = (t.autopilot_time_s, t.north_m, t.east_m)
         return True
 

@@ -9,7 +9,7 @@ import pytest
 from builders import telemetry
 
 from companion.flight.guidance import SlotPlan
-from companion.flight.state_mapping import battery_at, carried_to
+from companion.flight.state_mapping import JUMPS_BELIEVED_AFTER, battery_at, carried_to
 from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
 from companion.vehicle.clock import AutopilotClock
 from policies.world.route import RouteGeometry
@@ -68,8 +68,19 @@ def test_a_position_that_teleports_never_steers() -> None:
     steering = Steering(TINY, clock)
     steering.steer(ToPoint(7.5, 0.0))
     assert steering.setpoint(telemetry(autopilot_time_s=0.0, north_m=2.5)) is not None
+    # One outlier: hovered through, not yet believed.
     jumped = steering.setpoint(telemetry(autopilot_time_s=0.1, north_m=500.0))
     assert jumped is not None and (jumped.north_mps, jumped.east_mps) == (0.0, 0.0)
+    assert not steering.jump_guard.jumped
+    back = steering.setpoint(telemetry(autopilot_time_s=0.14, north_m=2.6))
+    assert back is not None and back.north_mps > 0
+    # A sample older than the last one judged (delivered late) is no jump.
+    assert steering.setpoint(telemetry(autopilot_time_s=0.05, north_m=2.55)) is not None
+    assert not steering.jump_guard.jumped
+    # A position that stays away is a jump: never steered on, and the flight is told.
+    for i in range(JUMPS_BELIEVED_AFTER):
+        jumped = steering.setpoint(telemetry(autopilot_time_s=0.2 + 0.04 * i, north_m=500.0))
+        assert jumped is not None and (jumped.north_mps, jumped.east_mps) == (0.0, 0.0)
     assert steering.jump_guard.jumped
 
 
