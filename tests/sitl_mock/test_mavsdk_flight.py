@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
+import statistics
 from collections.abc import AsyncIterator, Callable
 from typing import TypeVar
 
@@ -31,6 +33,12 @@ async def first(stream: AsyncIterator[T], condition: Callable[[T], bool]) -> T:
 
 async def wait_for(stream: AsyncIterator[T], condition: Callable[[T], bool], within_s: float) -> T:
     return await asyncio.wait_for(first(stream, condition), within_s)
+
+
+def theil_sen(points: list[tuple[float, float]]) -> float:
+    """The median of the slopes between every two points with distinct times."""
+    return statistics.median((y1 - y0) / (t1 - t0) for (t0, y0), (t1, y1) in itertools.combinations(points, 2)
+                             if t1 != t0)
 
 
 async def world_samples(tel: TelemetryAsync, count: int) -> list[tuple[float, float, float]]:
@@ -83,17 +91,23 @@ async def test_connect_arm_takeoff_offboard_battery_rtl(mavsdk_mock: MavsdkSide)
 
     # Steady at speed level 1: distance per world second is v_1, battery per second m_1 units.
     # Faster SYSTEM_TIME and BATTERY_STATUS (SET_MESSAGE_INTERVAL, world time) sharpen the samples.
-    await tel.set_rate_unix_epoch_time(10.0)
-    await tel.set_rate_battery(10.0)
+    # 5 Hz of world time is 25 Hz on the wall at speedup 5, a period of four of the mock's 100 Hz
+    # ticks: a starved mock (ticks 11-25 ms apart) keeps that cadence, where 10 Hz (50 Hz, two ticks,
+    # the mock's MAX_WALL_HZ) came once a tick and stretched 30 intervals to 3.45 world s.
+    await tel.set_rate_unix_epoch_time(5.0)
+    await tel.set_rate_battery(5.0)
     samples = await world_samples(tel, 31)
-    (t0, n0, c0), (t1, n1, c1) = samples[0], samples[-1]
+    t0, t1 = samples[0][0], samples[-1][0]
     world_s = t1 - t0
-    assert world_s == pytest.approx(3.0, abs=0.3)
-    assert (n1 - n0) / world_s == pytest.approx(v1, rel=0.05)
+    intervals = [round(b[0] - a[0], 3) for a, b in itertools.pairwise(samples)]
+    assert world_s == pytest.approx(6.0, abs=0.6), intervals
+    # Rates as slopes over all the samples (Theil-Sen): each position and battery is the next one
+    # after its SYSTEM_TIME, and a starved client read one 0.8 world s late, 27 % of 3 s between the ends.
+    assert theil_sen([(t, n) for t, n, _ in samples]) == pytest.approx(v1, rel=0.05)
     capacity_ah = 5.0
-    drained_units = (c1 - c0) / capacity_ah / battery_fraction_per_unit(PAPER)
-    expected_units = PAPER.uav.energy_cost[1] * world_s / PAPER.uav.slot_s
-    assert drained_units == pytest.approx(expected_units, rel=0.1)
+    drained_ah_per_s = theil_sen([(t, c) for t, _, c in samples])
+    drained_units_per_s = drained_ah_per_s / capacity_ah / battery_fraction_per_unit(PAPER)
+    assert drained_units_per_s == pytest.approx(PAPER.uav.energy_cost[1] / PAPER.uav.slot_s, rel=0.1)
 
     await offboard.stop()
     await wait_for(tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD, 5)
