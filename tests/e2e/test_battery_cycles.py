@@ -132,17 +132,20 @@ def test_taking_over_a_vehicle_already_flying(
     assert "already flying; pass --take-over" in refused.stderr()
     # ... with it, it flies on from where the vehicle is, without taking off. Hovering drains tiny's
     # small battery by a unit a slot, and a loaded machine may take seconds to start a companion: keep
-    # the battery full until the companion hears the autopilot (it reads the battery only after the
-    # autopilot reports healthy, so it never sees a jump), so that it flies the route.
+    # the battery full until the companion has taken the vehicle (its switch to OFFBOARD), so that it
+    # flies the route. Refilled only until "New system on", it began its first slot 3 to 5 units down,
+    # at 7, the least that flies two route slots (the third leaves the route). A rise before its first
+    # slot is no jump to it (the plausibility check compares a reading with the last slot's energy),
+    # and one refill after it is a fraction of a unit, within PLAUSIBLE_SLACK_UNITS.
     here = mock.status()
     # Two slots: what tiny's 12 units afford on the route beside the flight world's reserve to get home.
     second = companion_factory(second_port, tiny_policy, extra=["--take-over", "--slots", "2"])
 
-    def refilled_until_heard() -> bool:
+    def refilled_until_taken() -> bool:
         assert mock.control({"fault": "battery_jump", "to": 1.0})["ok"]
-        return "New system on" in second.stderr()
+        return sum(e["to"] == "OFFBOARD" for e in mock.events("mode")) >= 2
 
-    wait_until(refilled_until_heard, timeout=30, what="the companion hearing the mock")
+    wait_until(refilled_until_taken, timeout=30, what="the companion switching the vehicle to OFFBOARD")
     assert second.wait(timeout=30) == 0, second.stderr()[-2000:]
     assert len(second.route_slots()) == 2, [(r["slot"], r["kind"], r["energy"]) for r in second.slots()]
     tiny = load("tiny")
