@@ -44,7 +44,10 @@ def test_adaptive_demo_learns_the_true_rates_and_calibrate_reproduces_them(
         deadline = time.monotonic() + 10.0
         while len(listener.on("event")) < 1 or sum(
                 e.get("kind") == "policy_update" for e in listener.on("event")) < 4:
-            assert time.monotonic() < deadline, "policy_update events did not all arrive"
+            # The demo's reporter gives its queued events 3 s to reach the broker as it stops; when
+            # they did not, its stderr says so ("could not say offline").
+            assert time.monotonic() < deadline, ("policy_update events did not all arrive",
+                                                 done.stderr[-3000:])
             time.sleep(0.05)
     finally:
         listener.stop()
