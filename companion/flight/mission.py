@@ -180,6 +180,7 @@ class Mission:
         stateless = 0
         while self.config.max_slots is None or k - self.result.first_slot < self.config.max_slots:
             await self.clock.sleep_until(k * slot_s)
+            k = self._catch_up(k)
             self._slot_boundary(k)
             # Stale: no telemetry for a second of the autopilot's time (a quarter second at least).
             stale = max(self.clock.wall_seconds(1.0), 0.25)
@@ -225,6 +226,24 @@ class Mission:
             k += 1
         self.result.end_slot = k
         return "done"
+
+    def _catch_up(self, k: int) -> int:
+        """The slot to decide now: k, or the current one when this process woke whole slots late (a
+        starved machine at a speedup: 0.3 s of wall time is 3 slots at speedup 10). The slots slept
+        through are recorded without a state; reading slot k's state from the vehicle's present
+        position would take the vehicle for a jump, and its battery for the wrong one."""
+        slot_s = self.scenario.uav.slot_s
+        behind = math.floor(self.clock.now() / slot_s + 1e-9) - k
+        if behind < 1:
+            return k
+        for missed in range(k, k + behind):
+            self.flight_log.record(SlotRecord(missed, missed * slot_s, "no_state", faults=("late",)))
+        self.reporting.event("slot_loop_late", {"slot": k, "slots": behind})
+        log.warning("slot %d: woke %d slot(s) late; deciding slot %d", k, behind, k + behind)
+        self.mapper.expect_energy(None)  # the model's prediction missed those slots: the battery says
+        self.mapper.expect_offsets(0.0, 0.0)
+        self._earlier = []
+        return k + behind
 
     def _affords(self, g: int, e: int, level: int) -> bool:
         return bool(self.affordable[g, min(max(e, 0), self.scenario.E), level])

@@ -205,7 +205,7 @@ class StateMapper:
             return StateReading(None, frozenset({TelemetryFault.NOT_FINITE}))
         faults: set[TelemetryFault] = set()
         north, east = t.north_m, t.east_m
-        if self._last is not None:
+        if self._last is not None and t.autopilot_time_s >= self._last[0]:  # an older one says nothing
             t0, n0, e0, _ = self._last
             reach = jump_reach_m(self.max_speed, t.autopilot_time_s - t0)
             if math.hypot(north - n0, east - e0) > reach and self._jumps + 1 < JUMPS_BELIEVED_AFTER:
