@@ -90,7 +90,9 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
     flight_log.result.charges += 1
     flight_log.result.away_slots.append(resume - k)
     # The flight world says what the battery holds on resuming (full, less the flight back).
-    mapper.expect_energy(int(model_of(s, "flight").return_energy[state.global_location]))
+    # Only within the reading's resolution: the flight back costs the model's plan, and the
+    # companion's own guidance to the point a little more (a unit or two on a long leg).
+    mapper.expect_energy(int(model_of(s, "flight").return_energy[state.global_location]), tolerance=0)
     # Hover at the point left until the slot starts.
     steering.steer(centre)
     return resume

@@ -110,21 +110,22 @@ def carried_to(t: Telemetry | None, autopilot_s: float) -> Telemetry | None:
                    battery_fraction=battery_at(t, autopilot_s), battery_time_s=autopilot_s)
 
 
-def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, predicted: int | None) -> int:
+def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, predicted: int | None,
+                        tolerance: int = ENERGY_TOLERANCE_UNITS) -> int:
     """e from the battery fraction, settled by the model's prediction.
 
     The model's e stands for a true energy anywhere in [e, e + 1): a battery that sits a hair below a
     unit boundary (the climb after a swap, the guidance's small speed corrections) reads one unit
     under a model that is right, and the table would be asked at a state the model never reaches.
-    So the prediction stands while the reading, within its resolution, is at most
-    `ENERGY_TOLERANCE_UNITS` away from it; further away, the reading wins (the value nearest the
+    So the prediction stands while the reading, within its resolution, is at most `tolerance`
+    units away from it; further away, the reading wins (the value nearest the
     prediction that its resolution allows).
     """
     lowest = energy_units(scenario, fraction - resolution)
     highest = energy_units(scenario, fraction + resolution)
     if predicted is None:
         return energy_units(scenario, fraction)
-    if lowest - ENERGY_TOLERANCE_UNITS <= predicted <= highest + ENERGY_TOLERANCE_UNITS:
+    if lowest - tolerance <= predicted <= highest + tolerance:
         return predicted
     return min(max(predicted, lowest), highest)
 
@@ -180,12 +181,16 @@ class StateMapper:
         self._last: tuple[float, float, float, float] | None = None  # time, north, east, along
         self._jumps = 0
         self.predicted_energy: int | None = None
+        self._tolerance = ENERGY_TOLERANCE_UNITS
         self._along_offset_m = 0.0
         self._energy_offset_units = 0.0
 
-    def expect_energy(self, energy: int | None) -> None:
-        """What the model says the energy will be at the next reading (None: no prediction)."""
+    def expect_energy(self, energy: int | None, tolerance: int = ENERGY_TOLERANCE_UNITS) -> None:
+        """What the model says the energy will be at the next reading (None: no prediction), and how
+        many units the battery may read away from it for it to stand (0: only within the reading's
+        resolution; a slot's cost is known better than a whole flight back from the station)."""
         self.predicted_energy = energy
+        self._tolerance = tolerance
 
     def expect_offsets(self, along_m: float, energy_units: float) -> None:
         """Where the speed plan puts the vehicle at the next reading against the model's slot end:
@@ -227,7 +232,8 @@ class StateMapper:
             energy = self.predicted_energy if self.predicted_energy is not None else 0
         else:
             modelled = fraction + self._energy_offset_units * battery_fraction_per_unit(self.scenario)
-            energy = energy_from_battery(self.scenario, modelled, t.battery_resolution, self.predicted_energy)
+            energy = energy_from_battery(self.scenario, modelled, t.battery_resolution, self.predicted_energy,
+                                         self._tolerance)
             predicted = self.predicted_energy
             if t.in_air and predicted is not None and energy > predicted + PLAUSIBLE_SLACK_UNITS:
                 faults.add(TelemetryFault.BATTERY_IMPLAUSIBLE)
