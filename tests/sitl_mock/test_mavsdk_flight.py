@@ -96,11 +96,11 @@ async def test_connect_arm_takeoff_offboard_battery_rtl(mavsdk_mock: MavsdkSide)
     # the mock's MAX_WALL_HZ) came once a tick and stretched 30 intervals to 3.45 world s.
     await tel.set_rate_unix_epoch_time(5.0)
     await tel.set_rate_battery(5.0)
+    # The interval asked, judged by the median: a starved client misses some (one loaded run's first
+    # four were 0.70, 0.35, 0.41, 0.25 s, then 0.2 s), which stretched the span of 30 to 8.8 s.
     samples = await world_samples(tel, 31)
-    t0, t1 = samples[0][0], samples[-1][0]
-    world_s = t1 - t0
     intervals = [round(b[0] - a[0], 3) for a, b in itertools.pairwise(samples)]
-    assert world_s == pytest.approx(6.0, abs=0.6), intervals
+    assert statistics.median(intervals) == pytest.approx(0.2, rel=0.1), intervals
     # Rates as slopes over all the samples (Theil-Sen): each position and battery is the next one
     # after its SYSTEM_TIME, and a starved client read one 0.8 world s late, 27 % of 3 s between the ends.
     assert theil_sen([(t, n) for t, n, _ in samples]) == pytest.approx(v1, rel=0.05)
