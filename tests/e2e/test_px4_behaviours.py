@@ -200,7 +200,9 @@ def test_a_rogue_system_heartbeating_first_does_not_take_the_link(
 
 
 def test_offboard_after_a_second_of_setpoints_and_a_refused_switch_asked_again(fly: Flight) -> None:
-    companion, mock = fly(["--slots", "2"], faults=["0:refuse_offboard:times=2"])
+    # In real time: each refused request is a MAVLink round trip of wall time, hovering on tiny's
+    # battery; at speedup 5 a loaded machine's round trips left one unit too few for two route slots.
+    companion, mock = fly(["--slots", "2"], faults=["0:refuse_offboard:times=2"], speedup=1.0)
     assert companion.wait(timeout=40) == 0, companion.stderr()[-3000:]
     refused = [e for e in mock.events("command_refused") if "OFFBOARD" in e["text"]]
     assert len(refused) == 2
