@@ -38,14 +38,8 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from companion.vehicle.anchor import Frame, Home
 from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import (
-    COMMAND_ANSWER_S,
-    FlightMode,
-    Setpoint,
-    Telemetry,
-    TelemetryParts,
-    VehicleError,
-)
+from companion.vehicle.feed import TelemetryFeed, stop_tasks
+from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode, Setpoint, Telemetry, VehicleError
 
 PX4_SYSTEM_ID = 1
 """PX4's MAV_SYS_ID default."""
@@ -91,16 +85,13 @@ class MavsdkVehicle:
 
     def __init__(self, system_id: int = PX4_SYSTEM_ID) -> None:
         self.system_id = system_id
-        self._frame = Frame()
         self._home: Home | None = None
         self._battery_source = ""
         self._mavsdk: Mavsdk | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._plugins: list[Any] = []  # destroyed before MAVSDK itself (see close)
-        self._latest: Telemetry | None = None
-        self._changed = asyncio.Event()
         self._capacity_mah: float | None = None
-        self._parts = TelemetryParts()  # the raw pieces the snapshot is folded from
+        self._feed = TelemetryFeed()  # the raw pieces, folded into snapshots handed on
         self.clock = AutopilotClock()  # stamps what comes without a time of its own (BATTERY_STATUS)
         self._blocking_calls: list[threading.Thread] = []  # see _in_daemon_thread
 
@@ -172,12 +163,12 @@ class MavsdkVehicle:
                 f = json.loads(message.fields_json)
                 time_s = float(f["time_boot_ms"]) / 1000.0
                 x, y, z, vx, vy, vz = (float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz"))
-                self._parts.time_s, self._parts.position = time_s, (x, y, z, vx, vy, vz)
+                self._feed.parts.time_s, self._feed.parts.position = time_s, (x, y, z, vx, vy, vz)
                 self.clock.observe(time_s, time.monotonic())
             except (ValueError, KeyError, TypeError):
                 log.warning("malformed LOCAL_POSITION_NED %r", message.fields_json)
                 continue
-            self._publish()
+            self._feed.publish()
 
     async def _follow_home(self) -> None:
         async for message in self._direct.subscribe_message("HOME_POSITION"):
@@ -198,9 +189,7 @@ class MavsdkVehicle:
         return self._home
 
     def set_frame(self, frame: Frame) -> None:
-        self._frame = frame
-        if self._latest is not None:
-            self._publish()  # the newest snapshot, in the new frame
+        self._feed.set_frame(frame)  # the newest snapshot, in the new frame
 
     def _on_battery(self, battery: Any) -> None:
         reading = read_battery(float(battery.capacity_consumed_ah), float(battery.remaining_percent),
@@ -216,26 +205,23 @@ class MavsdkVehicle:
                          reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
         # Stamped on arrival, not with the newest position's time: the battery and the position of
         # one autopilot tick may arrive in either order, and a tick's drain is a tenth of a unit.
-        self._parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
-        self._parts.drain_per_s = reading.drain_per_s
-        self._parts.battery = (reading.fraction, reading.resolution)
-        self._publish()
+        parts = self._feed.parts
+        parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
+        parts.drain_per_s = reading.drain_per_s
+        parts.battery = (reading.fraction, reading.resolution)
+        self._feed.publish()
 
     def _on_mode(self, mode: Any) -> None:
-        self._parts.mode = _MODES.get(mode, FlightMode.OTHER)
-        self._publish()
+        self._feed.parts.mode = _MODES.get(mode, FlightMode.OTHER)
+        self._feed.publish()
 
     def _on_armed(self, armed: bool) -> None:
-        self._parts.armed = bool(armed)
-        self._publish()
+        self._feed.parts.armed = bool(armed)
+        self._feed.publish()
 
     def _on_in_air(self, in_air: bool) -> None:
-        self._parts.in_air = bool(in_air)
-        self._publish()
-
-    def _publish(self) -> None:
-        self._latest = self._parts.snapshot(self._frame, self._latest)
-        self._changed.set()
+        self._feed.parts.in_air = bool(in_air)
+        self._feed.publish()
 
     async def wait_healthy(self, timeout_s: float = 30.0) -> None:
         async def healthy() -> None:
@@ -250,12 +236,8 @@ class MavsdkVehicle:
             raise VehicleError(f"the autopilot did not report healthy within {timeout_s:g} s") from None
 
     async def _first_position(self) -> None:
-        while self._latest is None or not math.isfinite(self._latest.autopilot_time_s):
-            await self._wait_change()
-
-    async def _wait_change(self) -> None:
-        self._changed.clear()
-        await self._changed.wait()
+        while not self._feed.has_position():
+            await self._feed.wait_change()
 
     # -- commands ------------------------------------------------------------------------------------
     async def _answered(self, what: str, send: Callable[[Callable[[Any, Any], None]], None]) -> None:
@@ -335,29 +317,21 @@ class MavsdkVehicle:
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
         # Queued only, as a velocity setpoint is: made on the loop.
-        north_m, east_m = self._frame.to_local(north_m, east_m)
+        north_m, east_m = self._feed.frame.to_local(north_m, east_m)
         try:
             self._offboard._plugin.set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg))
         except Exception as exc:
             raise VehicleError(f"position setpoint failed: {exc}") from exc
 
     # -- telemetry ------------------------------------------------------------------------------------
-    async def telemetry(self) -> AsyncIterator[Telemetry]:
-        while True:
-            await self._wait_change()
-            if self._latest is not None:
-                yield self._latest
+    def telemetry(self) -> AsyncIterator[Telemetry]:
+        return self._feed.snapshots()
 
     def latest(self) -> Telemetry | None:
-        return self._latest
+        return self._feed.latest()
 
     async def close(self) -> None:
-        for task in self._tasks:
-            task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
-        self._tasks.clear()
+        await stop_tasks(self._tasks)
         waiting = sum(1 for t in self._blocking_calls if t.is_alive())
         if self._mavsdk is not None and waiting:
             # Destroyed under a thread still inside it, the native library would crash: the process's

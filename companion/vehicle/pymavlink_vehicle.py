@@ -32,7 +32,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from companion.vehicle.anchor import Frame, Home
 from companion.vehicle.battery import read_battery
 from companion.vehicle.clock import AutopilotClock
-from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, TelemetryParts, VehicleError
+from companion.vehicle.feed import TelemetryFeed, stop_tasks
+from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, VehicleError
 
 PX4_SYSTEM_ID = 1
 COMPANION_COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
@@ -87,10 +88,7 @@ class PymavlinkVehicle:
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._tasks: list[asyncio.Task[None]] = []
-        self._frame = Frame()
         self._home: Home | None = None
-        self._latest: Telemetry | None = None
-        self._changed = asyncio.Event()
         self._heartbeat = asyncio.Event()
         self._autopilot_component: int | None = None
         self._ignored: set[int] = set()
@@ -99,7 +97,7 @@ class PymavlinkVehicle:
         self._params: dict[str, asyncio.Future[float]] = {}
         self._capacity_mah: float | None = None
         self._battery_source = ""
-        self._parts = TelemetryParts()  # the raw pieces the snapshot is folded from
+        self._feed = TelemetryFeed()  # the raw pieces, folded into snapshots handed on
         self.clock = AutopilotClock()
         self._prearm_ok = False
         self._setpoint: Any = None  # the last setpoint message, re-sent while offboard
@@ -212,9 +210,10 @@ class PymavlinkVehicle:
             # as MAVSDK's offboard plugin does.
             self._was_offboard = False
             self._setpoint = None
-        if (mode, armed) != (self._parts.mode, self._parts.armed):
-            self._parts.mode, self._parts.armed = mode, armed
-            self._publish()
+        parts = self._feed.parts
+        if (mode, armed) != (parts.mode, parts.armed):
+            parts.mode, parts.armed = mode, armed
+            self._feed.publish()
 
     def _on_extended_sys_state(self, msg: Any, _compid: int) -> None:
         if msg.landed_state in _IN_AIR_STATES:
@@ -223,9 +222,9 @@ class PymavlinkVehicle:
             in_air = False
         else:
             return
-        if in_air != self._parts.in_air:
-            self._parts.in_air = in_air
-            self._publish()
+        if in_air != self._feed.parts.in_air:
+            self._feed.parts.in_air = in_air
+            self._feed.publish()
 
     def _on_sys_status(self, msg: Any, _compid: int) -> None:
         prearm = mavlink.MAV_SYS_STATUS_PREARM_CHECK
@@ -233,11 +232,12 @@ class PymavlinkVehicle:
             msg.onboard_control_sensors_health & prearm)
 
     def _on_local_position_ned(self, msg: Any, _compid: int) -> None:
-        self._parts.time_s = float(msg.time_boot_ms) / 1000.0
-        self._parts.position = (float(msg.x), float(msg.y), float(msg.z), float(msg.vx), float(msg.vy),
-                                float(msg.vz))
-        self.clock.observe(self._parts.time_s, time.monotonic())
-        self._publish()
+        parts = self._feed.parts
+        parts.time_s = float(msg.time_boot_ms) / 1000.0
+        parts.position = (float(msg.x), float(msg.y), float(msg.z), float(msg.vx), float(msg.vy),
+                          float(msg.vz))
+        self.clock.observe(parts.time_s, time.monotonic())
+        self._feed.publish()
 
     def _on_home_position(self, msg: Any, _compid: int) -> None:
         self._home = Home(msg.latitude / 1e7, msg.longitude / 1e7, float(msg.x), float(msg.y))
@@ -256,10 +256,11 @@ class PymavlinkVehicle:
             else:
                 log.info("battery read from %s", "the mAh count" if reading.source == "capacity" else
                          reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
-        self._parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
-        self._parts.drain_per_s = reading.drain_per_s
-        self._parts.battery = (reading.fraction, reading.resolution)
-        self._publish()
+        parts = self._feed.parts
+        parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
+        parts.drain_per_s = reading.drain_per_s
+        parts.battery = (reading.fraction, reading.resolution)
+        self._feed.publish()
 
     def _on_command_ack(self, msg: Any, _compid: int) -> None:
         waiting = self._acks.get(int(msg.command))
@@ -275,10 +276,6 @@ class PymavlinkVehicle:
     def _on_statustext(self, msg: Any, _compid: int) -> None:
         log.info("autopilot: %s", msg.text)
 
-    def _publish(self) -> None:
-        self._latest = self._parts.snapshot(self._frame, self._latest)
-        self._changed.set()
-
     async def home(self, timeout_s: float = 15.0) -> Home:
         deadline = time.monotonic() + timeout_s
         while self._home is None:
@@ -288,22 +285,15 @@ class PymavlinkVehicle:
         return self._home
 
     def set_frame(self, frame: Frame) -> None:
-        self._frame = frame
-        if self._latest is not None:
-            self._publish()
+        self._feed.set_frame(frame)
 
     async def wait_healthy(self, timeout_s: float = 30.0) -> None:
         deadline = time.monotonic() + timeout_s
-        while not (self._prearm_ok and self._latest is not None
-                   and math.isfinite(self._latest.autopilot_time_s)):
+        while not (self._prearm_ok and self._feed.has_position()):
             if time.monotonic() > deadline:
                 raise VehicleError(f"the autopilot did not report healthy within {timeout_s:g} s")
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._wait_change(), 0.2)
-
-    async def _wait_change(self) -> None:
-        self._changed.clear()
-        await self._changed.wait()
+                await asyncio.wait_for(self._feed.wait_change(), 0.2)
 
     # -- commands ----------------------------------------------------------------------------------
     async def _command_long(self, command: int, what: str, *params: float) -> None:
@@ -360,7 +350,7 @@ class PymavlinkVehicle:
 
     async def _set_mode(self, main: int, sub: int, what: str) -> None:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self._parts.armed:
+        if self._feed.parts.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         await self._command_long(mavlink.MAV_CMD_DO_SET_MODE, what, base, main, sub)
 
@@ -407,7 +397,7 @@ class PymavlinkVehicle:
         self._stream(self._target(_VELOCITY_MASK, (0.0, 0.0, 0.0), velocity, setpoint.yaw_deg))
 
     async def set_position_ned(self, north_m: float, east_m: float, down_m: float, yaw_deg: float) -> None:
-        north_m, east_m = self._frame.to_local(north_m, east_m)
+        north_m, east_m = self._feed.frame.to_local(north_m, east_m)
         self._stream(self._target(_POSITION_MASK, (north_m, east_m, down_m), (0.0, 0.0, 0.0), yaw_deg))
 
     async def _resend_setpoints(self) -> None:
@@ -419,22 +409,14 @@ class PymavlinkVehicle:
                 self._setpoint_sent_s = time.monotonic()
 
     # -- telemetry ---------------------------------------------------------------------------------
-    async def telemetry(self) -> AsyncIterator[Telemetry]:
-        while True:
-            await self._wait_change()
-            if self._latest is not None:
-                yield self._latest
+    def telemetry(self) -> AsyncIterator[Telemetry]:
+        return self._feed.snapshots()
 
     def latest(self) -> Telemetry | None:
-        return self._latest
+        return self._feed.latest()
 
     async def close(self) -> None:
-        for task in self._tasks:
-            task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
-        self._tasks.clear()
+        await stop_tasks(self._tasks)
         self._stop.set()
         if self._reader is not None:
             await asyncio.get_running_loop().run_in_executor(None, self._reader.join, 2.0)
