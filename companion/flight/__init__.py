@@ -28,6 +28,8 @@ from companion.flight.speed_policy import PolicyLoadError, SpeedPolicy
 from companion.flight.state_mapping import (
     FlightState,
     JumpGuard,
+    Reach,
+    ReachCheck,
     StateMapper,
     StateReading,
     TelemetryFault,
@@ -41,9 +43,9 @@ from companion.flight.steering import AlongRoute, Course, Hover, Steering, ToPoi
 __all__ = [
     "AlongRoute", "Authority", "Course", "Do", "FlightConfig", "FlightLog", "FlightResult",
     "FlightState", "Guidance", "Hover", "Instruction", "JumpGuard", "Limits", "LogReporting",
-    "Manoeuvres", "Mission", "Observation", "PacketCounting", "Phase", "PolicyLoadError", "Reporting",
-    "ReturnToCharge", "RoutePoint", "RtcEvent", "SetpointSource", "SetpointStream", "SlotPlan",
-    "SlotRecord", "SpeedPolicy", "StateMapper", "StateReading", "Steering", "StreamFigures", "Takeover",
-    "TelemetryFault", "ToPoint", "battery_at", "carried_to", "clamp", "energy_from_battery",
-    "fly_charge", "jump_reach_m", "on_stop_signals",
+    "Manoeuvres", "Mission", "Observation", "PacketCounting", "Phase", "PolicyLoadError", "Reach",
+    "ReachCheck", "Reporting", "ReturnToCharge", "RoutePoint", "RtcEvent", "SetpointSource",
+    "SetpointStream", "SlotPlan", "SlotRecord", "SpeedPolicy", "StateMapper", "StateReading", "Steering",
+    "StreamFigures", "Takeover", "TelemetryFault", "ToPoint", "battery_at", "carried_to", "clamp",
+    "energy_from_battery", "fly_charge", "jump_reach_m", "on_stop_signals",
 ]

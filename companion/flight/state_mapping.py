@@ -130,6 +130,55 @@ def energy_from_battery(scenario: Scenario, fraction: float, resolution: float, 
     return min(max(predicted, lowest), highest)
 
 
+class Reach(Enum):
+    """`ReachCheck.judge`'s verdict on one position."""
+
+    WITHIN = "within reach of the last plausible position (or the first): now the last plausible one"
+    OLDER = "older than the last plausible position: says nothing about a jump"
+    JUMP = "out of reach of the last plausible position"
+    BELIEVED = "out of reach, JUMPS_BELIEVED_AFTER or more in a row: a jump believed"
+
+
+class ReachCheck:
+    """The jump rule, one owner: a position farther from the last plausible one than the vehicle can
+    have flown since (`jump_reach_m`) is out of reach; `JUMPS_BELIEVED_AFTER` of them in a row are a
+    jump believed; a position older than the last plausible one says nothing.
+
+    What a believed jump, or an older position, then does is the caller's: `JumpGuard` (setpoints)
+    and `StateMapper` (slot readings) each keep one, on their own stream of positions.
+    """
+
+    def __init__(self, max_speed_mps: float) -> None:
+        self.max_speed_mps = max_speed_mps
+        self.last: tuple[float, float, float] | None = None
+        """Time, north, east of the last plausible position (None before the first)."""
+        self.out_of_reach = 0
+        """Positions in a row out of reach of `last`."""
+
+    def judge(self, time_s: float, north_m: float, east_m: float) -> Reach:
+        """The verdict on a (finite) position: WITHIN makes it `last` and ends a run out of reach;
+        JUMP and BELIEVED count one more in the run; OLDER changes nothing."""
+        if self.last is not None:
+            t0, n0, e0 = self.last
+            if time_s < t0:
+                return Reach.OLDER
+            if math.hypot(north_m - n0, east_m - e0) > jump_reach_m(self.max_speed_mps, time_s - t0):
+                self.out_of_reach += 1
+                return Reach.BELIEVED if self.out_of_reach >= JUMPS_BELIEVED_AFTER else Reach.JUMP
+        self.believe(time_s, north_m, east_m)
+        return Reach.WITHIN
+
+    def take(self, time_s: float, north_m: float, east_m: float) -> None:
+        """This position is the last plausible one, unjudged; a run out of reach goes on counting."""
+        self.last = (time_s, north_m, east_m)
+
+    def believe(self, time_s: float, north_m: float, east_m: float) -> None:
+        """This position is the last plausible one and the run out of reach is over (a believed jump:
+        the vehicle really is there)."""
+        self.take(time_s, north_m, east_m)
+        self.out_of_reach = 0
+
+
 class JumpGuard:
     """Between slot readings: does each position follow from the last one at a speed the vehicle has?
 
@@ -139,30 +188,19 @@ class JumpGuard:
 
     def __init__(self, scenario: Scenario) -> None:
         self.max_speed = max(scenario.uav.speeds_mps)
-        self._last: tuple[float, float, float] | None = None  # time, north, east
-        self._implausible = 0
+        self._reach = ReachCheck(self.max_speed)
         self.jumped = False
         """Believed: JUMPS_BELIEVED_AFTER positions in a row out of reach of the last plausible one."""
 
     def plausible(self, t: Telemetry) -> bool:
         if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
             return False
-        if self._last is not None:
-            t0, n0, e0 = self._last
-            if t.autopilot_time_s < t0:
-                # Older than the last one judged (a link delivering late under load): it says
-                # nothing about a jump, and the newer position already steers.
-                return True
-            moved = math.hypot(t.north_m - n0, t.east_m - e0)
-            if moved > jump_reach_m(self.max_speed, t.autopilot_time_s - t0):
-                # One outlier is hovered through; a position that stays away is a jump (as the
-                # slot reading believes one after JUMPS_BELIEVED_AFTER in a row).
-                self._implausible += 1
-                self.jumped = self.jumped or self._implausible >= JUMPS_BELIEVED_AFTER
-                return False
-        self._implausible = 0
-        self._last = (t.autopilot_time_s, t.north_m, t.east_m)
-        return True
+        verdict = self._reach.judge(t.autopilot_time_s, t.north_m, t.east_m)
+        # Older than the last one judged (a link delivering late under load): it says nothing about a
+        # jump, and the newer position already steers. One outlier is hovered through; a position that
+        # stays away is a jump, believed as the slot reading believes one, but never steered by.
+        self.jumped = self.jumped or verdict is Reach.BELIEVED
+        return verdict in (Reach.WITHIN, Reach.OLDER)
 
 
 class StateMapper:
@@ -178,8 +216,8 @@ class StateMapper:
         self.off_route_m = off_route_m if off_route_m is not None else default_off_route
         self.stale_after_s = stale_after_s
         self.max_speed = max(scenario.uav.speeds_mps)
-        self._last: tuple[float, float, float, float] | None = None  # time, north, east, along
-        self._jumps = 0
+        self._reach = ReachCheck(self.max_speed)
+        self._last_along_m: float | None = None  # along the route, of the reach check's last position
         self.predicted_energy: int | None = None
         self._tolerance = ENERGY_TOLERANCE_UNITS
         self._along_offset_m = 0.0
@@ -210,19 +248,18 @@ class StateMapper:
             return StateReading(None, frozenset({TelemetryFault.NOT_FINITE}))
         faults: set[TelemetryFault] = set()
         north, east = t.north_m, t.east_m
-        if self._last is not None and t.autopilot_time_s >= self._last[0]:  # an older one says nothing
-            t0, n0, e0, _ = self._last
-            reach = jump_reach_m(self.max_speed, t.autopilot_time_s - t0)
-            if math.hypot(north - n0, east - e0) > reach and self._jumps + 1 < JUMPS_BELIEVED_AFTER:
-                self._jumps += 1
-                faults.add(TelemetryFault.JUMP)
-                north, east = n0, e0
-            else:
-                self._jumps = 0
-        near = self._last[3] if self._last is not None else None
-        projection: Projection = self.route.project(north, east, near_along_m=near)
-        if TelemetryFault.JUMP not in faults:
-            self._last = (t.autopilot_time_s, north, east, projection.along_m)
+        verdict = self._reach.judge(t.autopilot_time_s, north, east)
+        if verdict is Reach.JUMP:  # the last good position is read instead
+            assert self._reach.last is not None
+            faults.add(TelemetryFault.JUMP)
+            _, north, east = self._reach.last
+        elif verdict is Reach.BELIEVED:
+            self._reach.believe(t.autopilot_time_s, north, east)
+        elif verdict is Reach.OLDER:  # not judged, but read, and what the next one is judged against
+            self._reach.take(t.autopilot_time_s, north, east)
+        projection: Projection = self.route.project(north, east, near_along_m=self._last_along_m)
+        if verdict is not Reach.JUMP:
+            self._last_along_m = projection.along_m
         if projection.cross_m > self.off_route_m:
             faults.add(TelemetryFault.OFF_ROUTE)
 
