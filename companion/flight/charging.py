@@ -57,6 +57,7 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
     offboard = True
     while True:
         t = manoeuvres.latest()
+        manoeuvres.check_link(t)  # a link lost while flying there or back ends the flight (telemetry_lost)
         instruction = rtc.step(observe(s, t))
         for event in rtc.take_events():
             manoeuvres.reporting.event("return_to_charge", {"phase": event.phase.value, "slot": k,

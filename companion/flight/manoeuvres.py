@@ -2,7 +2,8 @@
 reach the route, land, hand back in HOLD.
 
 Each command first tells `Authority` which modes it may lead to, so that any other mode is read as
-someone else taking the vehicle (`companion.flight.safety`).
+someone else taking the vehicle (`companion.flight.safety`), or, right after a gap in the telemetry, as
+the autopilot's answer to a lost link.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import time
 from collections.abc import Callable
 
 from companion.flight.record import Reporting
-from companion.flight.safety import Authority
+from companion.flight.safety import STALE_SLOTS_TO_GIVE_UP, Authority, LinkGaps
 from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.state_mapping import StateMapper
 from companion.flight.steering import Course, Steering, ToPoint
@@ -46,6 +47,11 @@ disarm, UserModeIntention::onDisarm) the companion switches to HOLD first, as a 
 LANDED = {FlightMode.LAND, FlightMode.HOLD, FlightMode.READY}
 
 
+class TelemetryLostError(RuntimeError):
+    """No telemetry for `STALE_SLOTS_TO_GIVE_UP` slots while the companion flew the vehicle: the flight
+    ends (`telemetry_lost`), and the autopilot's offboard-loss failsafe has, or will have, the vehicle."""
+
+
 class Manoeuvres:
     def __init__(self, scenario: Scenario, vehicle: Vehicle, clock: AutopilotClock, authority: Authority,
                  steering: Steering, stream: SetpointStream, reporting: Reporting,
@@ -64,6 +70,19 @@ class Manoeuvres:
         if t is None:
             raise VehicleError("no telemetry")
         return t
+
+    def check_link(self, t: Telemetry) -> None:
+        """Raise `TelemetryLostError` if the companion is flying the vehicle (streaming a course) and has
+        heard nothing from it for `STALE_SLOTS_TO_GIVE_UP` slots (the slot loop's rule, for the flights
+        to and from the station; meanwhile the steering hovers, `Steering.setpoint`)."""
+        if self.steering.course is None:
+            return  # landing, docked, handed back: nothing is being flown on the telemetry
+        silent_s = time.monotonic() - t.received_wall_s
+        limit_s = self.clock.wall_seconds(STALE_SLOTS_TO_GIVE_UP * self.scenario.uav.slot_s)
+        if silent_s > limit_s:
+            raise TelemetryLostError(
+                f"no telemetry for {silent_s:.1f} s of wall time ({STALE_SLOTS_TO_GIVE_UP} slots) while "
+                "flying: the link is lost, the autopilot's failsafe has the vehicle")
 
     async def wait_for(self, condition: Callable[[Telemetry], bool], *, timeout_s: float, what: str) -> None:
         """Wait (wall seconds) until the newest telemetry meets `condition`."""
@@ -197,6 +216,13 @@ class Manoeuvres:
         latest = self.vehicle.latest()
         if self.authority.released or latest is None or not latest.in_air or not latest.armed:
             return
+        if reason == "telemetry_lost":
+            # Nothing heard for seconds: PX4's offboard-loss failsafe has taken the vehicle, or will once
+            # the stream has stopped for COM_OF_LOSS_T. A HOLD sent now could only arrive after it, on a
+            # link that came back, and override it: the vehicle is left to the failsafe.
+            log.info("leaving the vehicle to the autopilot's offboard-loss failsafe (%s)", reason)
+            self.reporting.event("left_to_autopilot", {"mode": latest.flight_mode.value, "reason": reason})
+            return
         # Not flying it: the companion's last command was LAND (its telemetry may not show it yet).
         if not flying or latest.flight_mode is not FlightMode.OFFBOARD:
             log.info("leaving the vehicle in the autopilot's %s (%s)", latest.flight_mode.value, reason)
@@ -210,17 +236,22 @@ class Manoeuvres:
             log.error("could not hand the vehicle back in HOLD: %s", exc)
 
     async def watch_modes(self, on_takeover: Callable[[str], None]) -> None:
-        """Every snapshot: feed the clock, report mode changes, and judge who has the vehicle."""
+        """Every snapshot: feed the clock, report mode changes, and judge who has the vehicle (after a gap
+        in the telemetry, a mode the companion did not ask for is the lost link's: `LinkGaps`)."""
         mode: FlightMode | None = None
+        gaps = LinkGaps()
         async for t in self.vehicle.telemetry():
             self.clock.observe(t.autopilot_time_s, t.received_wall_s)
             if t.flight_mode is not mode:
                 if mode is not None:
                     self.reporting.event("mode", {"from": mode.value, "to": t.flight_mode.value})
                 mode = t.flight_mode
-            takeover = self.authority.observe(t.flight_mode, t.armed, t.in_air)
+            after_gap_s = gaps.seen(t.received_wall_s, self.clock.speedup)
+            takeover = self.authority.observe(t.flight_mode, t.armed, t.in_air, after_link_gap_s=after_gap_s)
             if takeover is not None:
                 self.steering.steer(None)
-                self.reporting.event("disarmed" if takeover.disarmed else "pilot_takeover",
-                                     {"mode": t.flight_mode.value, "message": takeover.describe()})
-                on_takeover("disarmed" if takeover.disarmed else "pilot_takeover")
+                details: dict[str, object] = {"mode": t.flight_mode.value, "message": takeover.describe()}
+                if takeover.link_gap_s is not None:
+                    details |= {"gap_s": round(takeover.link_gap_s, 3), "armed": t.armed}
+                self.reporting.event(takeover.kind, details)
+                on_takeover(takeover.outcome)

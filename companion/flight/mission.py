@@ -22,7 +22,7 @@ from typing import Any, Protocol
 from companion.flight.charging import fly_charge
 from companion.flight.guidance import SlotPlan, boundary_energy_units, speed_change_window_s
 from companion.flight.home_reserve import LANDING_RESERVE, feasible, must_go_home
-from companion.flight.manoeuvres import Manoeuvres
+from companion.flight.manoeuvres import Manoeuvres, TelemetryLostError
 from companion.flight.record import (
     FlightLog,
     FlightResult,
@@ -31,7 +31,7 @@ from companion.flight.record import (
     Reporting,
     SlotRecord,
 )
-from companion.flight.safety import Authority
+from companion.flight.safety import STALE_SLOTS_TO_GIVE_UP, Authority
 from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.speed_policy import SpeedPolicy
 from companion.flight.state_mapping import FlightState, StateMapper, TelemetryFault, battery_at, carried_to
@@ -45,7 +45,7 @@ from policies.world.scenario import Scenario
 
 log = logging.getLogger(__name__)
 
-STATELESS_SLOTS_TO_HOLD = 3
+STATELESS_SLOTS_TO_HOLD = STALE_SLOTS_TO_GIVE_UP
 """Slots in a row without a trustworthy state before the companion gives the vehicle to HOLD."""
 
 
@@ -214,7 +214,12 @@ class Mission:
                     or self._must_go_home(at_start, state, reading.faults)):
                 if self.learning is not None:
                     self.learning.charge_began(k)
-                k = await fly_charge(k, state, faults, self.manoeuvres, self.flight_log, self.mapper)
+                try:
+                    k = await fly_charge(k, state, faults, self.manoeuvres, self.flight_log, self.mapper)
+                except TelemetryLostError as exc:
+                    log.error("%s", exc)
+                    self.reporting.event("link_lost", {"slot": k, "message": str(exc)})
+                    return "telemetry_lost"
                 if self.config.charges is not None and self.result.charges >= self.config.charges:
                     break
                 self._pre_roll(k)

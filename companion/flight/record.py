@@ -63,7 +63,8 @@ class SlotRecord:
 @dataclass
 class FlightResult:
     outcome: str
-    """"done", "pilot_takeover", "stopped:<signal>", "telemetry_lost" or "vehicle_error: ..."."""
+    """"done", "pilot_takeover", "disarmed", "stopped:<signal>", "telemetry_lost" (no telemetry, or
+    the autopilot's failsafe seen right after a lost link), "position_jump" or "vehicle_error: ..."."""
     records: list[SlotRecord] = field(default_factory=list)
     away_slots: list[int] = field(default_factory=list)
     """Per charge: slots from the depleted slot (included) to resumption on the route."""

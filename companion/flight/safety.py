@@ -2,6 +2,12 @@
 
 A pilot or ground station may switch the vehicle away at any time. Then the companion stops
 commanding at once, says so, and never switches back on its own (NOTES-mavlink.md, PX4's rules).
+
+So may the autopilot itself when the link drops: with no setpoint for COM_OF_LOSS_T, PX4's
+offboard-loss failsafe takes the vehicle (`src/modules/commander/failsafe/failsafe.cpp`,
+`checkModeFallback`). The companion sees that mode only once the link is back, right after a gap in
+its telemetry (`LinkGaps`); it lets go just the same, but says the link was lost, not that a pilot
+took over.
 """
 
 from __future__ import annotations
@@ -16,6 +22,51 @@ from companion.vehicle.interface import FlightMode
 
 log = logging.getLogger(__name__)
 
+LINK_LOST_S = 1.0
+"""Autopilot seconds without telemetry after which the link counts as lost: PX4's default
+COM_OF_LOSS_T (`src/modules/commander/commander_params.c`), so setpoints sent meanwhile may not have
+reached it either, and its offboard-loss failsafe may have the vehicle."""
+LINK_RECOVERY_S = 2.0
+"""Autopilot seconds after telemetry resumes from such a gap within which a mode the companion did not
+ask for is put down to the link's loss: the mode is in PX4's 1 Hz HEARTBEAT, so the first one after
+the gap may come a second after the first position."""
+STALE_SLOTS_TO_GIVE_UP = 3
+"""Slots in a row without fresh telemetry (or a trustworthy state) before the companion gives up:
+outcome `telemetry_lost`."""
+STALE_STEER_MIN_WALL_S = 0.5
+"""Wall seconds without telemetry after which a snapshot no longer steers (a hover instead), however
+fast the autopilot's clock runs: a busy machine may leave the newest message unread that long."""
+
+
+def stale_steer_after_s(speedup: float) -> float:
+    """Wall seconds after which the newest snapshot is too old to steer on: LINK_LOST_S of the
+    autopilot's time, at least STALE_STEER_MIN_WALL_S."""
+    return max(LINK_LOST_S / speedup, STALE_STEER_MIN_WALL_S)
+
+
+class LinkGaps:
+    """Watches when the snapshots arrive: says when one comes shortly after a silence of LINK_LOST_S or
+    more of the autopilot's time (the link was lost, and is back).
+
+    Measured on the wall clock at the autopilot's speedup, not by the autopilot's stamps: the first
+    message after a gap may be a HEARTBEAT (the new mode, with the old position's time), and a silence
+    of the companion's own (a starved process) stops its setpoints just as a lost link does."""
+
+    def __init__(self) -> None:
+        self._last_wall_s: float | None = None
+        self._gap_s = 0.0
+        self._resumed_wall_s: float | None = None
+
+    def seen(self, received_wall_s: float, speedup: float) -> float | None:
+        """The silence (autopilot seconds) this snapshot comes within LINK_RECOVERY_S after, or None."""
+        last, self._last_wall_s = self._last_wall_s, received_wall_s
+        if last is not None and (received_wall_s - last) * speedup >= LINK_LOST_S:
+            self._gap_s, self._resumed_wall_s = (received_wall_s - last) * speedup, received_wall_s
+        resumed = self._resumed_wall_s
+        if resumed is not None and (received_wall_s - resumed) * speedup <= LINK_RECOVERY_S:
+            return self._gap_s
+        return None
+
 
 @dataclass(frozen=True)
 class Takeover:
@@ -23,8 +74,28 @@ class Takeover:
     expected: frozenset[FlightMode]
     disarmed: bool = False
     """Disarmed while the companion flew it (not by a mode change)."""
+    link_gap_s: float | None = None
+    """Seen right after the link was silent this long (autopilot seconds): the link's loss, most likely
+    answered by the autopilot's offboard-loss failsafe."""
+
+    @property
+    def kind(self) -> str:
+        """The event that says so: `link_lost`, `disarmed` or `pilot_takeover`."""
+        if self.link_gap_s is not None:
+            return "link_lost"
+        return "disarmed" if self.disarmed else "pilot_takeover"
+
+    @property
+    def outcome(self) -> str:
+        """The flight's outcome: `telemetry_lost` after a lost link, else the kind."""
+        return "telemetry_lost" if self.link_gap_s is not None else self.kind
 
     def describe(self) -> str:
+        if self.link_gap_s is not None:
+            now = "disarmed" if self.disarmed else f"in {self.mode.value}"
+            return (f"the link was lost for {self.link_gap_s:.1f} s of the autopilot's time (no telemetry, "
+                    f"and the companion's setpoints could not reach it) and the vehicle is now {now}: the "
+                    "autopilot's offboard-loss failsafe (or someone else) has the vehicle")
         if self.disarmed:
             return ("vehicle disarmed while the companion flew it: a ground station, a pilot or the "
                     "autopilot's failsafe has the vehicle")
@@ -62,16 +133,18 @@ class Authority:
         self.expected = frozenset(modes)
         self._settle_to = frozenset(settle_to) if settle_to is not None else None
 
-    def observe(self, mode: FlightMode, armed: bool = True, in_air: bool = True) -> Takeover | None:
+    def observe(self, mode: FlightMode, armed: bool = True, in_air: bool = True, *,
+                after_link_gap_s: float | None = None) -> Takeover | None:
         """Judge a flight mode seen in telemetry; returns the takeover the first time one happens.
 
         A vehicle disarmed on the ground is commanded by nobody: PX4 changes its mode by itself there
         (after disarming it returns to the last mode a user chose, UserModeIntention::onDisarm), and
-        that is no takeover. A disarm while the companion flies is one."""
+        that is no takeover. A disarm while the companion flies is one. `after_link_gap_s`: the snapshot
+        came right after the link was silent that long (`LinkGaps`): a takeover then is the link's loss."""
         if self.takeover is not None:
             return None
         if self.flying and not armed:
-            self.takeover = Takeover(mode, self.expected, disarmed=True)
+            self.takeover = Takeover(mode, self.expected, disarmed=True, link_gap_s=after_link_gap_s)
             log.warning("%s; the companion stops commanding", self.takeover.describe())
             return self.takeover
         if not armed and not in_air:
@@ -79,7 +152,7 @@ class Authority:
         if self._settle_to is not None and mode in self._settle_to:
             self.expected, self._settle_to = self._settle_to, None
         if self.expected and mode not in self.expected:
-            self.takeover = Takeover(mode, self.expected)
+            self.takeover = Takeover(mode, self.expected, link_gap_s=after_link_gap_s)
             log.warning("%s; the companion stops commanding, and will not switch back",
                         self.takeover.describe())
             return self.takeover

@@ -7,9 +7,12 @@ and sends what comes back. Nothing here waits, commands the vehicle or decides a
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 
 from companion.flight.guidance import Guidance, SlotPlan
+from companion.flight.safety import stale_steer_after_s
 from companion.flight.state_mapping import JumpGuard
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Setpoint, Telemetry
@@ -67,6 +70,10 @@ class Steering:
         course = self.course
         if course is None:
             return None
+        if time.monotonic() - t.received_wall_s > stale_steer_after_s(self.clock.speedup):
+            # Nothing heard for a second of the autopilot's time (a lost link): an old position never
+            # steers, nor an old altitude; stop where the vehicle is until the flight gives up.
+            return self.guidance.hover(math.nan)
         if isinstance(course, Hover):
             return self.guidance.hover(t.down_m)
         if not self.jump_guard.plausible(t):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import pytest
 from builders import telemetry
@@ -12,6 +13,7 @@ from companion.flight.guidance import SlotPlan
 from companion.flight.state_mapping import JUMPS_BELIEVED_AFTER, battery_at, carried_to
 from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
 from companion.vehicle.clock import AutopilotClock
+from companion.vehicle.interface import Telemetry
 from policies.world.route import RouteGeometry
 from policies.world.scenario import load
 
@@ -42,11 +44,16 @@ def test_a_snapshot_is_carried_to_the_slot_start_at_its_velocity() -> None:
     assert carried_to(None, 1.0) is None
 
 
+def fresh(**fields: Any) -> Telemetry:
+    """A snapshot heard just now (one heard more than a second of autopilot time ago never steers)."""
+    return telemetry(received_wall_s=time.monotonic(), **fields)
+
+
 def test_each_course_gives_its_setpoint_and_no_course_gives_none() -> None:
     clock = AutopilotClock(speedup=1.0)
     clock.observe(0.0, time.monotonic())
     steering = Steering(TINY, clock)
-    here = telemetry(north_m=2.5, east_m=0.0, down_m=-8.0)
+    here = fresh(north_m=2.5, east_m=0.0, down_m=-8.0)
     assert steering.setpoint(here) is None
     steering.steer(Hover())
     hover = steering.setpoint(here)
@@ -67,21 +74,38 @@ def test_a_position_that_teleports_never_steers() -> None:
     clock.observe(0.0, time.monotonic())
     steering = Steering(TINY, clock)
     steering.steer(ToPoint(7.5, 0.0))
-    assert steering.setpoint(telemetry(autopilot_time_s=0.0, north_m=2.5)) is not None
+    assert steering.setpoint(fresh(autopilot_time_s=0.0, north_m=2.5)) is not None
     # One outlier: hovered through, not yet believed.
-    jumped = steering.setpoint(telemetry(autopilot_time_s=0.1, north_m=500.0))
+    jumped = steering.setpoint(fresh(autopilot_time_s=0.1, north_m=500.0))
     assert jumped is not None and (jumped.north_mps, jumped.east_mps) == (0.0, 0.0)
     assert not steering.jump_guard.jumped
-    back = steering.setpoint(telemetry(autopilot_time_s=0.14, north_m=2.6))
+    back = steering.setpoint(fresh(autopilot_time_s=0.14, north_m=2.6))
     assert back is not None and back.north_mps > 0
     # A sample older than the last one judged (delivered late) is no jump.
-    assert steering.setpoint(telemetry(autopilot_time_s=0.05, north_m=2.55)) is not None
+    assert steering.setpoint(fresh(autopilot_time_s=0.05, north_m=2.55)) is not None
     assert not steering.jump_guard.jumped
     # A position that stays away is a jump: never steered on, and the flight is told.
     for i in range(JUMPS_BELIEVED_AFTER):
-        jumped = steering.setpoint(telemetry(autopilot_time_s=0.2 + 0.04 * i, north_m=500.0))
+        jumped = steering.setpoint(fresh(autopilot_time_s=0.2 + 0.04 * i, north_m=500.0))
         assert jumped is not None and (jumped.north_mps, jumped.east_mps) == (0.0, 0.0)
     assert steering.jump_guard.jumped
+
+
+def test_a_snapshot_heard_too_long_ago_never_steers() -> None:
+    """A lost link: the newest position and altitude are old; whatever the course, the setpoint stops
+    the vehicle where it is (no climb or descent toward an altitude it may no longer have)."""
+    clock = AutopilotClock(speedup=5.0)
+    clock.observe(0.0, time.monotonic())
+    steering = Steering(TINY, clock)
+    # Flying to the station, low: fresh, it descends and flies on; 0.5 s of wall time (2.5 autopilot
+    # seconds at speedup 5: the wall clock's floor) later it no longer steers.
+    for course in (ToPoint(7.5, 0.0, altitude_m=1.0), Hover()):
+        steering.steer(course)
+        heard = time.monotonic()
+        flying = steering.setpoint(telemetry(north_m=2.5, down_m=-8.0, received_wall_s=heard))
+        assert flying is not None and (flying.north_mps, flying.down_mps) != (0.0, 0.0)
+        old = steering.setpoint(telemetry(north_m=2.5, down_m=-8.0, received_wall_s=heard - 0.6))
+        assert old is not None and (old.north_mps, old.east_mps, old.down_mps) == (0.0, 0.0, 0.0)
 
 
 def test_the_route_answers_the_centre_of_a_location() -> None:

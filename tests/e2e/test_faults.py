@@ -13,6 +13,7 @@ import pytest
 from companion_process import CompanionProcess, wait_until
 from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
+from mqtt_listener import MqttListener
 
 from companion.ports import free_port
 
@@ -52,10 +53,11 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
                timeout=30, what="packets again after the outage")
     # The MAVLink link drops for 2 s of world time while the companion flies the route in OFFBOARD
     # (not while it lands, charges or takes off: no failsafe would trip then): the autopilot's
-    # offboard failsafe takes the vehicle (POSCTL); the companion lets go and goes on collecting.
+    # offboard failsafe takes the vehicle (POSCTL); the companion lets go, says the link was lost, and
+    # goes on collecting.
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]
-    wait_until(lambda: "pilot, a ground station or the autopilot's failsafe" in companion.stderr(),
+    wait_until(lambda: "the link was lost for" in companion.stderr(),
                timeout=15, what="the companion to let go after the link drop")
     assert mock.events("offboard_lost"), "the link drop did not trip the offboard failsafe"
     time.sleep(1.0)
@@ -72,10 +74,67 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     wait_until(lambda: stored_rows(store, forwarded=True) >= published["packets_published"], timeout=10,
                what="every stored packet to be forwarded to the ground broker")
     companion.terminate()
-    assert companion.wait(timeout=10) == 4  # the flight ended in the autopilot's hands
+    assert companion.wait(timeout=10) == 3  # the flight ended on the lost link, in the autopilot's hands
+    assert companion.summary()["outcome"] == "telemetry_lost"
     summary = companion.summary()
     assert summary["packets_stored"] == published["packets_published"]
     assert stored_rows(store) == published["packets_published"]
+
+@pytest.mark.parametrize("drop_s", [2.0, 30.0], ids=["back-after-2s", "gone-30s"])
+def test_a_link_drop_flying_to_the_station_is_a_lost_link_not_a_takeover(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    mosquitto: MosquittoBroker, tiny_policy: Path, drop_s: float,
+) -> None:
+    """The link drops while the companion flies the charge's transit to the station (OFFBOARD, off the
+    route): PX4's offboard failsafe takes the vehicle (POSCTL with RC, COM_OBL_RC_ACT 0). Whether the
+    link comes back (2 s: the companion then sees POSCTL right after the gap) or not (30 s: three slots
+    without telemetry), the companion says the link was lost, not that a pilot took over, commands
+    nothing after, and loses no packet."""
+    port = free_port()
+    ground = MqttListener(mosquitto.url, "fastorslow/uav/home/#")
+    try:
+        companion = companion_factory(port, tiny_policy, mqtt=mosquitto.url, extra=["--uav-id", "home"])
+        # Real time, so that the 3 s transit leaves the test time to see it begin; PX4's own 1 s
+        # COM_OF_LOSS_T, so that the link drop trips the failsafe during it.
+        mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
+                                      speedup=ROUTE_FAULT_SPEEDUP, seed=13, mqtt=mosquitto.url,
+                                      extra=["--param", "COM_OF_LOSS_T=1"])
+        wait_until(lambda: any(r["kind"] == "depleted" for r in companion.slots()), timeout=60,
+                   what="the companion leaving the route for the station")
+        assert mock.control({"fault": "link_drop", "duration_s": drop_s})["ok"]
+        assert companion.wait(timeout=30) == 3, companion.stderr()[-3000:]
+        summary = companion.summary()
+        assert summary["outcome"] == "telemetry_lost"
+        # The failsafe tripped in the transit (offboard loss is only judged in OFFBOARD: not after LAND).
+        lost = mock.events("offboard_lost")
+        assert len(lost) == 1 and lost[0]["action"] == "position", lost
+        depleted_t = next(r["autopilot_time_s"] for r in companion.slots() if r["kind"] == "depleted")
+        assert lost[0]["t"] > depleted_t
+        assert not mock.events("landed")
+        # Nothing commanded after the failsafe (no HOLD either): the vehicle stays in the autopilot's POSCTL.
+        time.sleep(1.0)
+        after = [e for e in mock.events("mode") if e["t"] >= lost[0]["t"]]
+        assert [(e["to"], e["source"]) for e in after] == [("POSCTL", "failsafe")], after
+        assert mock.status()["mode"] == "POSCTL"
+        # What a ground station heard: the link lost, no takeover, the flight's end saying so.
+        time.sleep(0.5)
+    finally:
+        ground.stop()
+    kinds = [e["kind"] for e in ground.on("event")]
+    assert "pilot_takeover" not in kinds and "disarmed" not in kinds, kinds
+    link_lost = [e for e in ground.on("event") if e["kind"] == "link_lost"]
+    assert len(link_lost) == 1, link_lost
+    if drop_s < 3.0:  # back before the companion gave up: it saw the failsafe's mode after the gap
+        assert link_lost[0]["mode"] == "posctl" and link_lost[0]["gap_s"] >= 1.0, link_lost
+    phases = [e["phase"] for e in ground.on("event") if e["kind"] == "return_to_charge"]
+    assert phases == ["to_station"]
+    ends = [e for e in ground.on("event") if e["kind"] == "flight_end"]
+    assert [e["outcome"] for e in ends] == ["telemetry_lost"]
+    # Every packet the nodes published is in the store.
+    published = mock.stop()
+    assert published is not None and published["packets_published"] > 0
+    assert summary["packets_stored"] == published["packets_published"]
+    assert stored_rows(companion.store) == published["packets_published"]
 
 def stored_rows(store: Path, *, forwarded: bool = False) -> int:
     from companion.iot.packet_store import PacketStore

@@ -216,7 +216,8 @@ def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_let
     companion, mock = fly(seed=8, extra=["--param", "COM_OF_LOSS_T=1"])
     wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
     assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]  # > COM_OF_LOSS_T: the failsafe
-    assert companion.wait(timeout=20) == 4
+    assert companion.wait(timeout=20) == 3  # the link was lost (not a takeover): telemetry_lost
+    assert companion.summary()["outcome"] == "telemetry_lost"
     lost = mock.events("offboard_lost")
     assert lost and lost[0]["action"] == "return"  # COM_OBL_RC_ACT 0 without RC: NAV_RCL_ACT Return
     wait_until(lambda: not mock.status()["armed"], timeout=60, what="the autopilot's return and landing")
