@@ -18,6 +18,11 @@ Bad data never enters an estimate; each rejected record is counted under its rea
 (`Estimates.excluded`):
 - a slot whose packets are known incomplete (`complete: false`: the collector was not subscribed
   throughout, e.g. a broker outage hid packets) — excluded, not counted as zero packets;
+- a slot that starts at a cell boundary: the position measured at its start lies in another cell
+  than the slot's, or within `boundary_m` of a boundary (a speed change's ramp puts the vehicle up
+  to ~3 m off the location centre the model says, docs/flight-world.md), so which cell's nodes it
+  hears is not known — excluded whatever its packets (a slot over the neighbour's empty cell would
+  otherwise look like a clean zero of this one; the check below cannot see it);
 - a slot with packets from another cell than the one the companion read (its cell was wrong);
 - a slot off the band where the nodes are heard (cross-track beyond `band_m`, or an off-route fault);
 - more packets than the cell has nodes; an energy reading that rose or whose battery was unknown;
@@ -44,6 +49,9 @@ PACKETS_KIND = "packets"
 
 DEFAULT_BAND_M = 3.0
 """Cross-track distance within which the mock's nodes are heard (sitl_mock DEFAULT_OVER_ROUTE_M)."""
+
+DEFAULT_BOUNDARY_M = 0.5
+"""A slot whose measured start lies within this of a cell boundary is not attributed to a cell."""
 
 STATE_VERSION = 1
 _PENDING_SLOTS = 4096
@@ -179,6 +187,7 @@ class _Route:
     level: int | None
     off_band: bool
     battery_known: bool
+    at_boundary: bool = False
 
 
 @dataclass
@@ -196,8 +205,8 @@ class FlightEstimator:
     """Feed it slot-log records with `observe`; read `estimates()` at any time (cheap)."""
 
     def __init__(self, scenario: Scenario, prior: Prior | None = None, *, confidence: float = 0.95,
-                 band_m: float | None = None, world: World = FLIGHT, overhead: Sequence[int] | None = None
-                 ) -> None:
+                 band_m: float | None = None, world: World = FLIGHT, overhead: Sequence[int] | None = None,
+                 boundary_m: float = DEFAULT_BOUNDARY_M) -> None:
         if not 0.0 < confidence < 1.0:
             raise EstimateError(f"confidence must be in (0, 1), got {confidence!r}")
         self.scenario = scenario
@@ -206,6 +215,9 @@ class FlightEstimator:
             raise EstimateError(f"prior {self.prior.description!r} does not fit scenario {scenario.name}")
         self.confidence = confidence
         self.band_m = band_m if band_m is not None else getattr(scenario.iot, "radio_range_m", DEFAULT_BAND_M)
+        if not (math.isfinite(boundary_m) and boundary_m >= 0.0):
+            raise EstimateError(f"boundary_m must be a distance >= 0, got {boundary_m!r}")
+        self.boundary_m = boundary_m
         self.world = world
         """The world whose flight out and back the time away is read in (not the swap: `away_overhead`)."""
         # Slots away that are not the swap, by where the UAV left (a tuple: it travels to the worker).
@@ -262,7 +274,8 @@ class FlightEstimator:
         level = record.get("speed_level")
         here = _Route(slot, cell, energy if isinstance(energy, int) else None,
                       level if isinstance(level, int) and 0 <= level < s.A else None,
-                      off_band, "battery_unknown" not in faults)
+                      off_band, "battery_unknown" not in faults,
+                      self._at_boundary(cell, record.get("along_m")))
         if self._depleted_at is not None:
             left_slot, left_g = self._depleted_at
             self._s.away.add(slot - left_slot)
@@ -286,6 +299,16 @@ class FlightEstimator:
         if len(self._routes) > _PENDING_SLOTS:
             del self._routes[min(self._routes)]
 
+    def _at_boundary(self, cell: int, along: Any) -> bool:
+        """Does the measured along-track position (a record without one: no) put the slot's start in
+        another cell than `cell`, or within `boundary_m` of a cell boundary?"""
+        if not isinstance(along, int | float) or isinstance(along, bool) or not math.isfinite(along):
+            return False
+        length = self.scenario.route.cell_length_m
+        a = float(along) % (length * self.scenario.N)
+        into = a - cell * length
+        return not (self.boundary_m <= into < length - self.boundary_m)
+
     def _packets(self, record: Mapping[str, Any]) -> None:
         slot = _int(record, "slot")
         d = _int(record, "packets")
@@ -299,6 +322,8 @@ class FlightEstimator:
             ex["packets_without_route_slot"] += 1
         elif not complete:
             ex["packets_incomplete"] += 1
+        elif route.at_boundary:
+            ex["at_cell_boundary"] += 1
         elif other > 0:
             ex["cell_mismatch"] += 1
         elif route.off_band:
@@ -352,7 +377,7 @@ class FlightEstimator:
     def snapshot(self) -> FlightEstimator:
         """A copy of what was learned (not the slots in progress), for a worker thread to plan from."""
         copy = FlightEstimator(self.scenario, self.prior, confidence=self.confidence, band_m=self.band_m,
-                               world=self.world, overhead=self.overhead)
+                               world=self.world, overhead=self.overhead, boundary_m=self.boundary_m)
         copy.restore(self.state())
         return copy
 

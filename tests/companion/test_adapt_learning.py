@@ -50,7 +50,8 @@ class Events:
 
 def route(slot: int, g: int, energy: int, level: int) -> dict[str, Any]:
     return {"slot": slot, "autopilot_time_s": float(slot), "kind": "route", "global_location": g,
-            "cell": g // 4, "location": g % 4, "energy": energy, "speed_level": level, "along_m": 0.0,
+            "cell": g // 4, "location": g % 4, "energy": energy, "speed_level": level,
+            "along_m": TRUTH.route.location_step_m * (g + 0.5),
             "cross_m": 0.1, "faults": []}
 
 

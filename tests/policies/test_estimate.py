@@ -17,10 +17,12 @@ from policies.exact.evaluation import model_of
 from policies.world.scenario import from_dict, load
 
 
-def route(slot: int, cell: int, energy: int, level: int, **extra: Any) -> dict[str, Any]:
+def route(slot: int, cell: int, energy: int, level: int, *, cell_length_m: float = 20.0,
+          **extra: Any) -> dict[str, Any]:
+    """A route slot measured 2.5 m into `cell` (tiny's cells are 20 m long; pass paper's 60)."""
     return {"slot": slot, "autopilot_time_s": float(slot), "kind": "route", "global_location": cell * 4,
-            "cell": cell, "location": 0, "energy": energy, "speed_level": level, "along_m": 1.0,
-            "cross_m": 0.2, "faults": [], **extra}
+            "cell": cell, "location": 0, "energy": energy, "speed_level": level,
+            "along_m": cell * cell_length_m + 2.5, "cross_m": 0.2, "faults": [], **extra}
 
 
 def packets(slot: int, d: int, *, other: int = 0, complete: bool = True) -> dict[str, Any]:
@@ -89,6 +91,34 @@ def test_bad_slots_are_excluded_and_counted_not_taken_for_zero_packets() -> None
                           "packets_out_of_range": 1, "packets_without_route_slot": 1}
 
 
+
+def test_a_slot_starting_at_a_cell_boundary_is_not_attributed() -> None:
+    """A slot whose measured start lies in the neighbouring cell, or within `boundary_m` of a boundary,
+    is excluded whatever its packets: over the neighbour's nodes a slot that heard none of them looks
+    like a clean zero of its own cell (flown so: corridor6, docs/adaptive.md)."""
+    tiny = load("tiny")  # cells of 20 m: cell 1 is along 20..40 m, then the route wraps to cell 0
+    est = FlightEstimator(tiny, Prior.uniform(tiny))
+    est.observe_all([
+        route(1, 1, 12, 0, along_m=40.3), packets(1, 0),    # measured in cell 0 (past the wrap)
+        route(2, 1, 11, 0, along_m=19.8), packets(2, 0),    # measured in cell 0, before the boundary
+        route(3, 1, 10, 0, along_m=20.4), packets(3, 0),    # in cell 1, but within 0.5 m of its start
+        route(4, 0, 9, 0, along_m=39.9), packets(4, 0),     # cell 0's nodes at 39.9 m: cell 1's end
+        route(5, 1, 8, 0, along_m=20.6), packets(5, 3),     # 0.6 m into cell 1: counted
+        route(6, 1, 7, 0, along_m=None), packets(6, 2),     # no position recorded: counted
+        route(7, 0, 6, 0, along_m=0.5), packets(7, 1),      # exactly boundary_m into cell 0: counted
+    ])
+    e = est.estimates()
+    assert e.excluded == {"at_cell_boundary": 4}
+    assert (e.cells[0].slots, e.cells[0].packets) == (1, 1)
+    assert (e.cells[1].slots, e.cells[1].packets) == (2, 5)
+    loose = FlightEstimator(tiny, Prior.uniform(tiny), boundary_m=0.0)
+    loose.observe_all([route(3, 1, 10, 0, along_m=20.4), packets(3, 0), route(4, 1, 9, 0, along_m=19.9),
+                       packets(4, 0)])
+    assert loose.estimates().excluded == {"at_cell_boundary": 1}  # only the one measured in cell 0
+    with pytest.raises(EstimateError, match="boundary_m"):
+        FlightEstimator(tiny, boundary_m=-1.0)
+    assert est.snapshot().boundary_m == est.boundary_m
+
 def test_converges_on_binomial_draws_and_its_interval_covers() -> None:
     paper = load("paper")
     true_p = (0.6, 0.15, 0.1, 0.25)  # paper's p rotated: the prior is wrong
@@ -99,7 +129,7 @@ def test_converges_on_binomial_draws_and_its_interval_covers() -> None:
         est = FlightEstimator(paper)
         for k in range(800):
             c = k % 4
-            est.observe(route(k + run * 10_000, c, 100, 0))
+            est.observe(route(k + run * 10_000, c, 100, 0, cell_length_m=60.0))
             est.observe(packets(k + run * 10_000, sum(rng.random() < true_p[c] for _ in range(16))))
         e = est.estimates()
         covered += sum(lo <= p <= hi for p, (lo, hi) in zip(true_p, e.p_interval, strict=True))
@@ -135,7 +165,7 @@ def test_saved_state_goes_on_learning_exactly() -> None:
     rng = random.Random(3)
     log: list[dict[str, Any]] = []
     for k in range(300):
-        log += [route(k, k % 4, 120 - k % 50, k % 3), packets(k, rng.randrange(17))]
+        log += [route(k, k % 4, 120 - k % 50, k % 3, cell_length_m=60.0), packets(k, rng.randrange(17))]
     whole = FlightEstimator(paper)
     whole.observe_all(log[:300])
     whole.new_flight()  # a restart is a new flight: what was in progress is not carried over
