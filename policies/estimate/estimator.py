@@ -275,7 +275,7 @@ class FlightEstimator:
         here = _Route(slot, cell, energy if isinstance(energy, int) else None,
                       level if isinstance(level, int) and 0 <= level < s.A else None,
                       off_band, "battery_unknown" not in faults,
-                      self._at_boundary(cell, record.get("along_m")))
+                      self.at_cell_boundary(cell, record.get("along_m")))
         if self._depleted_at is not None:
             left_slot, left_g = self._depleted_at
             self._s.away.add(slot - left_slot)
@@ -299,7 +299,7 @@ class FlightEstimator:
         if len(self._routes) > _PENDING_SLOTS:
             del self._routes[min(self._routes)]
 
-    def _at_boundary(self, cell: int, along: Any) -> bool:
+    def at_cell_boundary(self, cell: int, along: Any) -> bool:
         """Does the measured along-track position (a record without one: no) put the slot's start in
         another cell than `cell`, or within `boundary_m` of a cell boundary?"""
         if not isinstance(along, int | float) or isinstance(along, bool) or not math.isfinite(along):
