@@ -119,7 +119,8 @@ class Autopilot:
         vehicle = sc.vehicle
         stated = {"MPC_ACC_HOR": vehicle.acceleration_mps2, "MPC_Z_VEL_MAX_UP": vehicle.climb_mps,
                   "MPC_Z_VEL_MAX_DN": vehicle.descent_mps, "MPC_LAND_SPEED": vehicle.land_speed_mps,
-                  "MPC_TKO_SPEED": vehicle.takeoff_speed_mps, "COM_DISARM_LAND": vehicle.disarm_s}
+                  "MPC_TKO_SPEED": vehicle.takeoff_speed_mps, "COM_DISARM_LAND": vehicle.disarm_s,
+                  "COM_SPOOLUP_TIME": vehicle.spoolup_s}
         for name, value in (*stated.items(), *config.params):
             self.params.set(name, value)
         self.over_route_m = sc.iot.radio_range_m if config.over_route_m is None else config.over_route_m

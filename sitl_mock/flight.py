@@ -104,6 +104,7 @@ class FlightController:
         self.stream_since = -math.inf  # when the current unbroken setpoint stream began
         self.battery_warning = 0  # index into BATTERY_WARNINGS: none, low, critical, emergency
         self.armed = False
+        self.armed_at = -math.inf
         self.setpoint: Setpoint | None = None
         self.setpoint_time = -math.inf
         self.setpoints_received = 0
@@ -126,6 +127,7 @@ class FlightController:
             if reason:
                 raise CommandRefusedError(f"Arming denied: {reason}")
         self.armed = True
+        self.armed_at = now
         self._flew_since_arming = not self.motion.on_ground
         self._on_ground_since = now if self.motion.on_ground else None
         self.hold_point = (self.motion.north, self.motion.east, self.motion.down)
@@ -278,6 +280,10 @@ class FlightController:
             self._failsafe(action, now, "offboard lost")
         self._battery_failsafe(now)
         self.target = self._mode_target() if self.armed else Target((0.0, 0.0, 0.0), None)
+        if self.armed and self.motion.on_ground and now < self.armed_at + self.params["COM_SPOOLUP_TIME"]:
+            # PX4's spool-up (mc_pos_control Takeoff: spoolup until COM_SPOOLUP_TIME after arming, then
+            # ready_for_takeoff): the motors idle, the vehicle stays on the ground whatever it is asked.
+            self.target = Target((0.0, 0.0, 0.0), self.target.yaw)
         limits = Limits(self.params["MPC_XY_VEL_MAX"], self.params["MPC_Z_VEL_MAX_UP"],
                         self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_ACC_HOR"],
                         self.battery.scenario.vehicle.vertical_acceleration_mps2)

@@ -101,6 +101,8 @@ def px4_parameters(battery_capacity_mah: float, max_speed_mps: float) -> Paramet
                       "battery EMERGENCY warning at this fraction"),
             ParamSpec("COM_DISARM_LAND", 2.0, False, -1.0, 20.0,
                       "disarm this long (world s) after landing; negative: never"),
+            ParamSpec("COM_SPOOLUP_TIME", 1.0, False, 0.0, 30.0,
+                      "after arming the motors idle this long (world s) before the vehicle may climb"),
             ParamSpec("COM_DISARM_PRFLT", 10.0, False, -1.0, 60.0,
                       "disarm this long (world s) after arming without taking off; negative: never"),
             ParamSpec("RTL_RETURN_ALT", 60.0, False, 0.0, 500.0,

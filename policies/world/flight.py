@@ -270,8 +270,11 @@ def away_leg(scenario: Scenario, g: int) -> AwayLeg:
 
     back = back_transit(scenario, g)
     takeoff = vh.handover_m / vh.takeoff_speed_mps + VELOCITY_LAG_S
-    back_slots = math.ceil((vh.rearm_s + takeoff + back.duration_s + vh.slack_s) / slot_s)
-    waiting = back_slots * slot_s - vh.rearm_s - takeoff - back.duration_s
+    # On the ground until the climb: the commands (rearm_s), and PX4's spool-up from the arm on
+    # (COM_SPOOLUP_TIME), which runs meanwhile; nothing is drawn there.
+    on_ground = max(vh.rearm_s, vh.spoolup_s)
+    back_slots = math.ceil((on_ground + takeoff + back.duration_s + vh.slack_s) / slot_s)
+    waiting = back_slots * slot_s - on_ground - takeoff - back.duration_s
     back_units = (units_per_slot(scenario, vh.takeoff_speed_mps) / slot_s * takeoff
                   + back.energy_units(scenario) + hover * waiting)
     return AwayLeg(g, out_slots, back_slots, fly_out, land, land_command, takeoff, back.duration_s,

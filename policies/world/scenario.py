@@ -121,6 +121,10 @@ class Vehicle:
     """Landed → disarmed (PX4 COM_DISARM_LAND): the station docks a disarmed vehicle."""
     rearm_s: float = 1.0
     """Battery swapped → takeoff under way: HOLD, arm and takeoff commands."""
+    spoolup_s: float = 1.0
+    """After arming, the motors idle this long before the vehicle may climb (PX4 COM_SPOOLUP_TIME,
+    `src/modules/mc_pos_control/Takeoff/Takeoff.cpp`: spoolup → ready_for_takeoff). It runs from the
+    arm, within `rearm_s`'s commands: the climb starts max(rearm_s, spoolup_s) after the swap."""
     slack_s: float = 1.0
     """Margin on each leg of the time away, so that a slot count the model states is one the
     vehicle keeps (the companion waits out what is left)."""
@@ -468,7 +472,7 @@ def _vehicle(ck: _Checker, raw: Any, flight: Flight) -> Vehicle:
         if key not in _VEHICLE_KEYS:
             raise ck.fail(f"vehicle.{key}", f"unknown key (expected one of {', '.join(_VEHICLE_KEYS)})")
         ck.typed(f"vehicle.{key}", value, (int, float))
-        if key in ("transit_speed_mps", "slack_s", "rearm_s", "disarm_s"):
+        if key in ("transit_speed_mps", "slack_s", "rearm_s", "spoolup_s", "disarm_s"):
             if not (math.isfinite(value) and value >= 0):
                 raise ck.fail(f"vehicle.{key}", f"expected a value >= 0, got {value!r}")
         else:

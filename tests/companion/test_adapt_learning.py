@@ -111,9 +111,11 @@ async def test_learns_replans_and_adopts_at_a_slot_boundary(tmp_path: Path) -> N
     assert abs(last["p_estimate"][0] - 0.02) < 0.05 and abs(last["p_estimate"][1] - 0.9) < 0.1
     assert all(lo <= p <= hi for p, (lo, hi) in zip(last["p_estimate"], last["p_interval"], strict=True))
     # Planned during the 10th charge: its length is known only when the route resumes. The swap
-    # time is the time away less the flight world's flight out and back (6 + 5 slots on tiny).
+    # time is the time away less the flight world's flight out and back (6 + 6 slots on tiny).
     assert last["world"] == "flight"
-    assert last["away_slots"]["samples"] == 9 and last["away_slots"]["mean"] == 11 + SWAP_SLOTS
+    out_back = int(FLOWN.out_slots[0] + FLOWN.back_slots[0])
+    assert out_back == 12
+    assert last["away_slots"]["samples"] == 9 and last["away_slots"]["mean"] == out_back + SWAP_SLOTS
     assert last["swap_slots"]["mean"] == SWAP_SLOTS == last["charging_mean_slots"]
     # Judged exactly in the flight world the tables are flown in.
     optimum = exact_gain(truth, solve_optimum(truth, "flight"), "flight")
@@ -123,7 +125,8 @@ async def test_learns_replans_and_adopts_at_a_slot_boundary(tmp_path: Path) -> N
     assert final >= 0.99 * optimum and exact_gain(truth, prior_plan.actions, "flight") < 0.6 * optimum
     # Every route slot got its packets record, complete.
     counted = [r for r in log if r["kind"] == "packets"]
-    assert len(counted) == 19 + 9 * 14 and all(r["complete"] for r in counted)
+    # 24 − 5 on the first battery, then return_energy 18 − reserve 5 on each of the 9 others.
+    assert len(counted) == 19 + 9 * 13 and all(r["complete"] for r in counted)
     learning.worker.close()
 
 

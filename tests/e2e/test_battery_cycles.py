@@ -51,7 +51,8 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     seen = companion.slots()
     truth = by_slot(mock.truth("slot"), load("tiny").uav.slot_s)
     route = [r for r in seen if r["kind"] == "route"]
-    # Tiny's flight world affords 2–3 route slots per battery (the rest is the trip to the station).
+    # Tiny's flight world affords a few route slots per battery (the rest is the trip to the station
+    # and back, docs/flight-world.md): 3 and 2 in `companion demo --scenario tiny --speedup 5`.
     assert len(route) >= 4
     # Every slot the companion decided in: the mock flew it at the same place and energy.
     for record in route:

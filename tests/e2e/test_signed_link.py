@@ -40,7 +40,7 @@ def test_a_signed_flight_flies_its_route_and_a_battery_cycle_with_signed_traffic
     assert summary["charges"] == 1
     assert len(mock.events("battery_swapped")) == 1
     route = companion.route_slots()
-    # Tiny's flight world affords 2-3 route slots per battery (tests/e2e/test_battery_cycles.py).
+    # Tiny's flight world affords a few route slots per battery (tests/e2e/test_battery_cycles.py).
     assert len(route) >= 2, [(r["slot"], r["kind"]) for r in companion.slots()]
     slots = [r["slot"] for r in companion.slots()]
     assert slots == list(range(slots[0], slots[0] + len(slots)))  # nothing skipped, nothing twice

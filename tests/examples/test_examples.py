@@ -40,7 +40,9 @@ def test_solve_and_fly_flies_the_optimum_against_the_mock(tmp_path: Path) -> Non
 
 @pytest.mark.slow
 def test_train_d3ql_and_export_writes_an_artifact_and_a_table_that_fly_checks(tmp_path: Path) -> None:
-    out = run("train_d3ql_and_export.py", "--steps", "1200", "--out", str(tmp_path))
+    # Tiny's flight world leaves one route slot per battery after the first (docs/flight-world.md):
+    # 1200 steps learned a policy that never flies it (gain 0); the example's default 3000 learn it.
+    out = run("train_d3ql_and_export.py", "--steps", "3000", "--out", str(tmp_path))
     table = json.loads((tmp_path / "tiny-d3ql-average.json").read_text())
     assert table["format"] == "fast-or-slow/policy-table"
     assert (tmp_path / "tiny-d3ql-average" / "policy.npz").is_file()

@@ -241,7 +241,7 @@ def test_calibrate_names_the_bad_line(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_the_flight_world_reads_the_swap_past_its_flight_out_and_back_from_where_the_uav_left() -> None:
     tiny = load("tiny")
     model = model_of(tiny, "flight")
-    out_back = model.out_slots + model.back_slots  # 6 + 5 on tiny, at every g
+    out_back = model.out_slots + model.back_slots  # 6 + 6 on tiny, at every g
     assert away_overhead(tiny, "flight") == tuple(int(x) for x in out_back)
     assert away_overhead(tiny, "paper") == (1,) * tiny.G
     assert FlightEstimator(tiny).overhead == away_overhead(tiny, "flight")  # the default, as flown
@@ -259,14 +259,14 @@ def test_calibrate_reads_the_time_away_in_the_world_asked(tmp_path: Path,
                                                            capsys: pytest.CaptureFixture[str]) -> None:
     log = tmp_path / "slots.jsonl"
     records = [route(1, 0, 6, 0), {"slot": 2, "kind": "depleted", "global_location": 0, "energy": 5},
-               route(2 + 11 + 3, 0, 7, 0)]
+               route(2 + 12 + 3, 0, 6, 0)]  # tiny's out 6 + back 6, and a swap of 3
     log.write_text("".join(json.dumps(r) + "\n" for r in records))
     assert main(["calibrate", str(log), "--scenario", "tiny", "--json"]) == 0
     flight = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert (flight["world"], flight["away_slots"], flight["swap_slots"]) == ("flight", 14.0, 3.0)
+    assert (flight["world"], flight["away_slots"], flight["swap_slots"]) == ("flight", 15.0, 3.0)
     assert main(["calibrate", str(log), "--scenario", "tiny", "--world", "paper", "--json"]) == 0
     paper = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert (paper["world"], paper["swap_slots"]) == ("paper", 13.0)
+    assert (paper["world"], paper["swap_slots"]) == ("paper", 14.0)
 
 
 def test_swap_time_is_the_time_away_less_the_worlds_flight_out_and_back() -> None:

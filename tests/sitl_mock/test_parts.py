@@ -235,3 +235,35 @@ def test_stream_rates_follow_world_time_with_wall_caps() -> None:
     assert math.isinf(slow.wall_period(position))
     slow.set_interval(position, 0)
     assert slow.wall_period(position) == pytest.approx(1 / (20 * 0.25))
+
+
+def test_the_motors_spool_up_for_com_spoolup_time_after_arming_before_any_climb() -> None:
+    """PX4's mc_pos_control Takeoff (spoolup → ready_for_takeoff, COM_SPOOLUP_TIME 1 s): a takeoff
+    asked for at once after arming starts climbing only a spool-up after the arm."""
+    from sitl_mock.flight import FlightController
+    from sitl_mock.params import px4_parameters
+
+    def takeoff_detected_at(spoolup_s: float) -> float:
+        params = px4_parameters(5000.0, 12.0)
+        params.set("COM_SPOOLUP_TIME", spoolup_s)
+        clock = [0.0]
+        detected: list[float] = []
+
+        def on_event(kind: str, text: str, fields: object) -> None:
+            if kind == "takeoff_detected":
+                detected.append(clock[0])
+
+        controller = FlightController(Motion(0.0, 0.0, 0.0), Battery(PAPER), params, (0.0, 0.0, 0.0),
+                                      on_event)
+        controller.arm(0.0)
+        controller.takeoff(0.0, 5.0)
+        while clock[0] < 2.0 and not detected:
+            clock[0] = round(clock[0] + 0.02, 6)
+            controller.step(clock[0], 0.02)
+            assert clock[0] >= spoolup_s or controller.motion.on_ground
+        return detected[0]
+
+    # Off the skids a few centimetres up: 0.16 s into the climb.
+    without = takeoff_detected_at(0.0)
+    assert without <= 0.3
+    assert takeoff_detected_at(1.0) == pytest.approx(1.0 + without, abs=0.05)
