@@ -9,8 +9,11 @@ the integer percent is (1 % steps), and the drain rate is not derived from the c
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
+
+log = logging.getLogger(__name__)
 
 AGREEMENT = 0.05
 """How far (fraction of full) the mAh count may differ from `battery_remaining` and still be used."""
@@ -48,3 +51,27 @@ def read_battery(consumed_ah: float, percent: float, current_a: float,
     if by_percent is not None:
         return BatteryReading(by_percent, PERCENT_RESOLUTION, 0.0, "percent")
     return BatteryReading(None, PERCENT_RESOLUTION, 0.0, "unknown")
+
+
+class BatterySource:
+    """One link's battery: the capacity it reads against (BAT1_CAPACITY, None until known or when
+    unavailable) and which reading it comes from, said in the log once and again whenever it changes
+    (both links, MAVSDK's and pymavlink's, keep one)."""
+
+    def __init__(self) -> None:
+        self.capacity_mah: float | None = None
+        self.source = ""
+
+    def read(self, consumed_ah: float, percent: float, current_a: float) -> BatteryReading:
+        """`read_battery` against the capacity; a change of source is logged."""
+        reading = read_battery(consumed_ah, percent, current_a, self.capacity_mah)
+        if reading.source != self.source:
+            self.source = reading.source
+            if reading.disagreement is not None:
+                log.warning("the battery's mAh count against BAT1_CAPACITY %.0f disagrees with its percent "
+                            "by %.1f %%: reading the percent", self.capacity_mah or 0.0,
+                            100 * reading.disagreement)
+            else:
+                log.info("battery read from %s", "the mAh count" if reading.source == "capacity" else
+                         reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
+        return reading

@@ -36,7 +36,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode as MavsdkFlightMode
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
 from companion.vehicle.anchor import Frame, Home
-from companion.vehicle.battery import read_battery
+from companion.vehicle.battery import BatterySource
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.feed import TelemetryFeed, stop_tasks
 from companion.vehicle.interface import COMMAND_ANSWER_S, FlightMode, Setpoint, Telemetry, VehicleError
@@ -85,12 +85,10 @@ class MavsdkVehicle:
 
     def __init__(self, system_id: int = PX4_SYSTEM_ID) -> None:
         self.system_id = system_id
-        self._home: Home | None = None
-        self._battery_source = ""
+        self._battery = BatterySource()  # BAT1_CAPACITY, and which reading the charge comes from
         self._mavsdk: Mavsdk | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._plugins: list[Any] = []  # destroyed before MAVSDK itself (see close)
-        self._capacity_mah: float | None = None
         self._feed = TelemetryFeed()  # the raw pieces, folded into snapshots handed on
         self.clock = AutopilotClock()  # stamps what comes without a time of its own (BATTERY_STATUS)
         self._blocking_calls: list[threading.Thread] = []  # see _in_daemon_thread
@@ -117,10 +115,10 @@ class MavsdkVehicle:
             param = self._param._plugin
             capacity = await self._in_daemon_thread(lambda: param.get_param_float("BAT1_CAPACITY"), 3.0)
             # PX4 ships -1 (unknown): then only battery_remaining is a charge (companion.vehicle.battery).
-            self._capacity_mah = float(capacity)
+            self._battery.capacity_mah = float(capacity)
         except Exception as exc:  # any failure means: read the integer percent instead
             log.info("BAT1_CAPACITY unavailable (%s); battery read from battery_remaining (1 %% steps)", exc)
-            self._capacity_mah = None
+            self._battery.capacity_mah = None
         try:
             # PX4 streams BATTERY_STATUS at 1 Hz, a whole slot: ask for more (the mock caps it on the wall).
             telemetry = self._telemetry._plugin
@@ -174,42 +172,22 @@ class MavsdkVehicle:
         async for message in self._direct.subscribe_message("HOME_POSITION"):
             try:
                 f = json.loads(message.fields_json)
-                self._home = Home(float(f["latitude"]) / 1e7, float(f["longitude"]) / 1e7,
+                self._feed.home = Home(float(f["latitude"]) / 1e7, float(f["longitude"]) / 1e7,
                                   float(f["x"]), float(f["y"]))
             except (ValueError, KeyError, TypeError):
                 log.warning("malformed HOME_POSITION %r", message.fields_json)
 
     async def home(self, timeout_s: float = 15.0) -> Home:
         """HOME_POSITION as the autopilot last sent it (PX4 sends it once it has a position)."""
-        deadline = time.monotonic() + timeout_s
-        while self._home is None:
-            if time.monotonic() > deadline:
-                raise VehicleError(f"no HOME_POSITION within {timeout_s:g} s")
-            await asyncio.sleep(0.05)
-        return self._home
+        return await self._feed.wait_home(timeout_s)
 
     def set_frame(self, frame: Frame) -> None:
         self._feed.set_frame(frame)  # the newest snapshot, in the new frame
 
     def _on_battery(self, battery: Any) -> None:
-        reading = read_battery(float(battery.capacity_consumed_ah), float(battery.remaining_percent),
-                               float(battery.current_battery_a), self._capacity_mah)
-        if reading.source != self._battery_source:
-            self._battery_source = reading.source
-            if reading.disagreement is not None:
-                log.warning("the battery's mAh count against BAT1_CAPACITY %.0f disagrees with its percent "
-                            "by %.1f %%: reading the percent", self._capacity_mah or 0.0,
-                            100 * reading.disagreement)
-            else:
-                log.info("battery read from %s", "the mAh count" if reading.source == "capacity" else
-                         reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
-        # Stamped on arrival, not with the newest position's time: the battery and the position of
-        # one autopilot tick may arrive in either order, and a tick's drain is a tenth of a unit.
-        parts = self._feed.parts
-        parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
-        parts.drain_per_s = reading.drain_per_s
-        parts.battery = (reading.fraction, reading.resolution)
-        self._feed.publish()
+        reading = self._battery.read(float(battery.capacity_consumed_ah), float(battery.remaining_percent),
+                                     float(battery.current_battery_a))
+        self._feed.publish_battery(reading, self.clock.now() if self.clock.started else math.nan)
 
     def _on_mode(self, mode: Any) -> None:
         self._feed.parts.mode = _MODES.get(mode, FlightMode.OTHER)

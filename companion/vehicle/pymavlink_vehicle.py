@@ -30,7 +30,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from companion.vehicle.anchor import Frame, Home
-from companion.vehicle.battery import read_battery
+from companion.vehicle.battery import BatterySource
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.feed import TelemetryFeed, stop_tasks
 from companion.vehicle.interface import FlightMode, Setpoint, Telemetry, VehicleError
@@ -88,15 +88,13 @@ class PymavlinkVehicle:
         self._stop = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._tasks: list[asyncio.Task[None]] = []
-        self._home: Home | None = None
         self._heartbeat = asyncio.Event()
         self._autopilot_component: int | None = None
         self._ignored: set[int] = set()
         self._refused = 0
         self._acks: dict[int, asyncio.Future[int]] = {}
         self._params: dict[str, asyncio.Future[float]] = {}
-        self._capacity_mah: float | None = None
-        self._battery_source = ""
+        self._battery = BatterySource()  # BAT1_CAPACITY, and which reading the charge comes from
         self._feed = TelemetryFeed()  # the raw pieces, folded into snapshots handed on
         self.clock = AutopilotClock()
         self._prearm_ok = False
@@ -128,7 +126,7 @@ class PymavlinkVehicle:
                                f"{timeout_s:g} s{others}{bad}") from None
         self._tasks.append(asyncio.ensure_future(self._resend_setpoints()))
         try:
-            self._capacity_mah = await self._param("BAT1_CAPACITY")
+            self._battery.capacity_mah = await self._param("BAT1_CAPACITY")
         except VehicleError as exc:
             log.info("BAT1_CAPACITY unavailable (%s); battery read from battery_remaining (1 %% steps)", exc)
         try:
@@ -240,27 +238,14 @@ class PymavlinkVehicle:
         self._feed.publish()
 
     def _on_home_position(self, msg: Any, _compid: int) -> None:
-        self._home = Home(msg.latitude / 1e7, msg.longitude / 1e7, float(msg.x), float(msg.y))
+        self._feed.home = Home(msg.latitude / 1e7, msg.longitude / 1e7, float(msg.x), float(msg.y))
 
     def _on_battery_status(self, msg: Any, _compid: int) -> None:
         # MAVSDK's units and unknowns: -1 mAh, -1 %, -1 cA mean unknown.
-        reading = read_battery(_nan_if(msg.current_consumed, -1, 1e-3),
-                               _nan_if(msg.battery_remaining, -1, 1.0),
-                               _nan_if(msg.current_battery, -1, 1e-2), self._capacity_mah)
-        if reading.source != self._battery_source:
-            self._battery_source = reading.source
-            if reading.disagreement is not None:
-                log.warning("the battery's mAh count against BAT1_CAPACITY %.0f disagrees with its percent "
-                            "by %.1f %%: reading the percent", self._capacity_mah or 0.0,
-                            100 * reading.disagreement)
-            else:
-                log.info("battery read from %s", "the mAh count" if reading.source == "capacity" else
-                         reading.source if reading.source == "unknown" else "battery_remaining (1 % steps)")
-        parts = self._feed.parts
-        parts.battery_time_s = self.clock.now() if self.clock.started else math.nan
-        parts.drain_per_s = reading.drain_per_s
-        parts.battery = (reading.fraction, reading.resolution)
-        self._feed.publish()
+        reading = self._battery.read(_nan_if(msg.current_consumed, -1, 1e-3),
+                                     _nan_if(msg.battery_remaining, -1, 1.0),
+                                     _nan_if(msg.current_battery, -1, 1e-2))
+        self._feed.publish_battery(reading, self.clock.now() if self.clock.started else math.nan)
 
     def _on_command_ack(self, msg: Any, _compid: int) -> None:
         waiting = self._acks.get(int(msg.command))
@@ -277,12 +262,7 @@ class PymavlinkVehicle:
         log.info("autopilot: %s", msg.text)
 
     async def home(self, timeout_s: float = 15.0) -> Home:
-        deadline = time.monotonic() + timeout_s
-        while self._home is None:
-            if time.monotonic() > deadline:
-                raise VehicleError(f"no HOME_POSITION within {timeout_s:g} s")
-            await asyncio.sleep(0.05)
-        return self._home
+        return await self._feed.wait_home(timeout_s)
 
     def set_frame(self, frame: Frame) -> None:
         self._feed.set_frame(frame)

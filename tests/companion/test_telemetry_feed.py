@@ -5,11 +5,15 @@ and test_pymavlink_link.py."""
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 
-from companion.vehicle.anchor import Frame
+import pytest
+
+from companion.vehicle.anchor import Frame, Home
+from companion.vehicle.battery import BatterySource
 from companion.vehicle.feed import TelemetryFeed, stop_tasks
-from companion.vehicle.interface import FlightMode
+from companion.vehicle.interface import FlightMode, VehicleError
 
 
 def heard_position(feed: TelemetryFeed, time_s: float, north: float, east: float) -> None:
@@ -63,3 +67,31 @@ async def test_stop_tasks_ends_every_task_whatever_it_raises() -> None:
     await asyncio.sleep(0)
     await asyncio.wait_for(stop_tasks(tasks), 1.0)
     assert tasks == []
+
+
+async def test_a_battery_reading_is_stamped_and_published_and_home_is_waited_for() -> None:
+    feed = TelemetryFeed()
+    source = BatterySource()
+    source.capacity_mah = 5000.0
+    feed.publish_battery(source.read(1.0, 80.0, 36.0), 12.5)
+    t = feed.latest()
+    assert t is not None and t.battery_fraction == 0.8 and t.battery_time_s == 12.5
+    assert t.battery_resolution == 1.0 / 5000.0 and t.battery_drain_per_s == 36.0 / (5.0 * 3600.0)
+    with pytest.raises(VehicleError, match=r"no HOME_POSITION within 0\.1 s"):
+        await feed.wait_home(0.1)
+    feed.home = Home(47.4, 8.5, 1.0, 2.0)
+    assert await feed.wait_home(0.1) == Home(47.4, 8.5, 1.0, 2.0)
+
+
+def test_the_batterys_source_is_said_once_and_again_when_it_changes(caplog: pytest.LogCaptureFixture) -> None:
+    source = BatterySource()  # BAT1_CAPACITY unknown: the percent
+    with caplog.at_level(logging.INFO, logger="companion.vehicle.battery"):
+        for _ in range(3):
+            assert source.read(1.0, 80.0, 36.0).source == "percent"
+        source.capacity_mah = 5000.0
+        assert source.read(1.0, 80.0, 36.0).source == "capacity"
+        assert source.read(1.0, 60.0, 36.0).source == "percent"  # the count disagrees by 20 %
+    assert [r.getMessage() for r in caplog.records] == [
+        "battery read from battery_remaining (1 % steps)", "battery read from the mAh count",
+        "the battery's mAh count against BAT1_CAPACITY 5000 disagrees with its percent by 20.0 %: "
+        "reading the percent"]
