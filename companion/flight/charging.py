@@ -8,7 +8,11 @@ It keeps the flight world's slot counts (docs/flight-world.md, `policies.world.f
 station it hands over to LAND no earlier than the plan's `land_command_s` after the leaving slot
 began (so that the vehicle docks in the middle of its last out slot), and it resumes the route
 exactly `back_slots` after the slot boundary the swap ended on (hovering at the point left if it is
-early), so that a charge takes `out_slots + N + back_slots` slots as the model says.
+early), so that a charge takes `out_slots + N + back_slots` slots as the model says. Each leg, to
+the station and back, flies the plan the flight world costs it by (`plan_transit`, from where the
+vehicle is as the leg begins): flown to a point instead, at full speed while the climb lasts, the
+leg back cost a unit or two more than the model's, and the route resumed that much below its
+`return_energy`.
 """
 
 from __future__ import annotations
@@ -18,12 +22,12 @@ import math
 
 from companion.flight.manoeuvres import Manoeuvres
 from companion.flight.record import FlightLog, SlotRecord
-from companion.flight.return_to_charge import Do, Observation, ReturnToCharge, RoutePoint
+from companion.flight.return_to_charge import Do, Observation, Phase, ReturnToCharge, RoutePoint
 from companion.flight.state_mapping import FlightState, StateMapper, battery_at
-from companion.flight.steering import ToPoint
+from companion.flight.steering import AlongTransit
 from companion.vehicle.interface import Telemetry
 from policies.exact.evaluation import model_of
-from policies.world.flight import flight_away
+from policies.world.flight import flight_away, plan_transit
 from policies.world.route import energy_units
 from policies.world.scenario import Scenario
 
@@ -55,6 +59,7 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
     world, leg = model_of(s, "flight"), flight_away(s).legs[g]
     swapped_slot: int | None = None
     offboard = True
+    legs: dict[Phase, AlongTransit] = {}
     while True:
         t = manoeuvres.latest()
         manoeuvres.check_link(t)  # a link lost while flying there or back ends the flight (telemetry_lost)
@@ -64,10 +69,17 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
                                                             "autopilot_time_s": round(clock.now(), 3),
                                                             **event.details})
         if instruction.do is Do.FLY_TO:
-            course = ToPoint(instruction.target_north_m, instruction.target_east_m,
-                             instruction.target_altitude_m)
+            # Each leg flies the flight world's plan from where the vehicle is when the leg begins.
+            if legs.get(rtc.phase) is None:
+                legs[rtc.phase] = AlongTransit(plan_transit(
+                    s, (t.north_m, t.east_m, -t.down_m), (t.velocity_north_mps, t.velocity_east_mps),
+                    (instruction.target_north_m, instruction.target_east_m,
+                     s.flight.altitude_m if instruction.target_altitude_m is None
+                     else instruction.target_altitude_m)), clock.now())
+            course = legs[rtc.phase]
             if offboard:
-                steering.steer(course)
+                if steering.course is not course:
+                    steering.steer(course)
             else:
                 await manoeuvres.start_offboard(course)
                 offboard = True

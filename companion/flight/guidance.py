@@ -22,7 +22,7 @@ from itertools import pairwise
 import numpy as np
 
 from companion.vehicle.interface import Setpoint
-from policies.world.flight import PLAN_ACCELERATION_FRACTION, units_per_slot_array
+from policies.world.flight import PLAN_ACCELERATION_FRACTION, Transit, units_per_slot_array
 from policies.world.route import RouteGeometry
 from policies.world.scenario import Scenario
 
@@ -36,8 +36,6 @@ MIN_LOOKAHEAD_M = 1.0
 CROSS_GAIN = 1.0
 """1/s: flying to a point, how hard the UAV is held on it."""
 ALTITUDE_GAIN = 1.0
-MAX_VERTICAL_MPS = 3.0
-"""Climb and descent limit (PX4's MPC_Z_VEL_MAX_UP default)."""
 BRAKING_MPS2 = 2.5
 """Flying to a point, plan to stop at this deceleration: half PX4's default MPC_ACC_HOR (5 m/s²), so
 that a vehicle lagging its setpoint still stops on the point instead of overshooting it."""
@@ -48,13 +46,17 @@ ARRIVE_GAIN = 1.0
 @dataclass(frozen=True)
 class Limits:
     max_speed_mps: float
-    """Horizontal: the scenario's highest `speeds_mps`."""
-    max_vertical_mps: float
+    """Horizontal: the scenario's highest `speeds_mps`, or its transit speed to the station if higher."""
+    max_climb_mps: float
+    """Up: the scenario's `vehicle.climb_mps` (PX4's MPC_Z_VEL_MAX_UP)."""
+    max_descent_mps: float
+    """Down: the scenario's `vehicle.descent_mps` (PX4's MPC_Z_VEL_MAX_DN)."""
     altitude_m: float
 
     @classmethod
     def of(cls, scenario: Scenario) -> Limits:
-        return cls(max(scenario.uav.speeds_mps), MAX_VERTICAL_MPS, scenario.flight.altitude_m)
+        return cls(max(*scenario.uav.speeds_mps, scenario.transit_speed_mps), scenario.vehicle.climb_mps,
+                   scenario.vehicle.descent_mps, scenario.flight.altitude_m)
 
 
 @dataclass(frozen=True)
@@ -173,7 +175,7 @@ def clamp(setpoint: Setpoint, limits: Limits) -> Setpoint:
     horizontal = math.hypot(n, e)
     if horizontal > limits.max_speed_mps:
         n, e = n * limits.max_speed_mps / horizontal, e * limits.max_speed_mps / horizontal
-    d = min(max(d, -limits.max_vertical_mps), limits.max_vertical_mps)
+    d = min(max(d, -limits.max_climb_mps), limits.max_descent_mps)
     yaw = setpoint.yaw_deg if math.isfinite(setpoint.yaw_deg) else 0.0
     return Setpoint(n, e, d, yaw)
 
@@ -225,6 +227,19 @@ class Guidance:
             north, east = 0.0, 0.0
         down = _altitude_hold(down_m, self.limits, altitude_m)
         return clamp(Setpoint(north, east, down, _yaw(dn, de)), self.limits)
+
+    def along_transit(self, transit: Transit, elapsed_s: float, north_m: float, east_m: float,
+                      down_m: float) -> Setpoint:
+        """The setpoint that flies `transit` `elapsed_s` after its start: the plan's velocity `LEAD_S`
+        ahead (the vehicle lags its setpoints) and a pull toward the plan's present position; past
+        the plan's end, its end point held."""
+        (n, e, h), _ = transit.at(elapsed_s)
+        _, (vn, ve, vu) = transit.at(elapsed_s + LEAD_S)
+        north = vn + CROSS_GAIN * (n - north_m)
+        east = ve + CROSS_GAIN * (e - east_m)
+        down = -vu + ALTITUDE_GAIN * (-h - down_m)
+        heading_n, heading_e = (vn, ve) if math.hypot(vn, ve) > 0.5 else (north, east)
+        return clamp(Setpoint(north, east, down, _yaw(heading_n, heading_e)), self.limits)
 
     def hover(self, down_m: float) -> Setpoint:
         down = _altitude_hold(down_m, self.limits) if math.isfinite(down_m) else 0.0

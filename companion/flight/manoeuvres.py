@@ -18,7 +18,7 @@ from companion.flight.record import Reporting
 from companion.flight.safety import STALE_SLOTS_TO_GIVE_UP, Authority, LinkGaps
 from companion.flight.setpoint_stream import SetpointStream
 from companion.flight.state_mapping import StateMapper
-from companion.flight.steering import Course, Steering, ToPoint
+from companion.flight.steering import Course, Hover, Steering, ToPoint
 from companion.vehicle.anchor import PX4_SITL_HOME, AnchorError, anchor, check_at_home
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import FlightMode, Telemetry, Vehicle, VehicleError
@@ -164,7 +164,9 @@ class Manoeuvres:
         self.authority.expect(before | {FlightMode.OFFBOARD}, settle_to={FlightMode.OFFBOARD})
         self.steering.steer(course)
         self.stream.start()
-        await self.clock.sleep_until(self.clock.now() + STREAM_BEFORE_OFFBOARD_S)
+        # A stream already running (during PX4's TAKEOFF after a swap, which ignores it) counts.
+        streamed = self.stream.streaming_for_s()
+        await self.clock.sleep_until(self.clock.now() + max(STREAM_BEFORE_OFFBOARD_S - streamed, 0.0))
         for attempt in range(1, OFFBOARD_TRIES + 1):
             first = self.steering.setpoint(self.latest())
             if first is None:  # someone else took the vehicle meanwhile: the watcher ends the flight
@@ -206,6 +208,10 @@ class Manoeuvres:
         self.authority.expect(BEFORE_OFFBOARD | {t.flight_mode}, settle_to=BEFORE_OFFBOARD)
         await self.arm_from_the_ground(t)
         await self.vehicle.takeoff(self.scenario.flight.altitude_m)
+        # Stream during the climb (PX4's TAKEOFF ignores offboard setpoints), so that OFFBOARD can be
+        # asked for at the handover height at once: the flight world's time back has no second for it.
+        self.steering.steer(Hover())
+        self.stream.start()
 
     async def hand_back(self, reason: str) -> None:
         """End in the autopilot's HOLD if the companion was flying the vehicle in OFFBOARD. Anything else

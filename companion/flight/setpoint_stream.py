@@ -82,6 +82,8 @@ class SetpointStream:
         self._gaps_over_100ms = 0
         self._long_gaps: list[LongGap] = []
         self._streaming_autopilot_s = 0.0
+        self._run_began_s: float | None = None
+        """Autopilot time of the first setpoint of the current unbroken run (None: not streaming)."""
         self._task: asyncio.Task[None] | None = None
 
     def start(self) -> None:
@@ -124,16 +126,26 @@ class SetpointStream:
                         if len(self._long_gaps) < MAX_LONG_GAPS:
                             self._long_gaps.append(LongGap(now, self._autopilot_now(), gap * 1000.0))
                     self._streaming_autopilot_s += gap * self.clock.speedup
+                else:
+                    self._run_began_s = self._autopilot_now()
                 last = now
                 self._sent += 1
             else:
                 last = None  # a pause we chose (landed, charging, handed over) is not a gap
+                self._run_began_s = None
             next_at += period
             delay = next_at - time.monotonic()
             if delay < -period:  # fell behind (a slow call): do not burst to catch up
                 next_at = time.monotonic()
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
+
+    def streaming_for_s(self) -> float:
+        """Autopilot seconds the stream has been sending without a pause (0 when it is not)."""
+        began = self._run_began_s
+        if began is None or not math.isfinite(began):
+            return 0.0
+        return max(self._autopilot_now() - began, 0.0)
 
     def _autopilot_now(self) -> float:
         try:

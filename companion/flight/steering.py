@@ -16,6 +16,7 @@ from companion.flight.safety import stale_steer_after_s
 from companion.flight.state_mapping import JumpGuard
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Setpoint, Telemetry
+from policies.world.flight import Transit
 from policies.world.scenario import Scenario
 
 
@@ -42,7 +43,16 @@ class AlongRoute:
     """Where the UAV was along the route when the plan was made (the first projection's hint)."""
 
 
-Course = Hover | ToPoint | AlongRoute
+@dataclass(frozen=True)
+class AlongTransit:
+    """Fly a planned leg to or from the station (`policies.world.flight.Transit`, the flight world's
+    plan), started at autopilot time `start_s`, and hold its end point once it is flown."""
+
+    transit: Transit
+    start_s: float
+
+
+Course = Hover | ToPoint | AlongRoute | AlongTransit
 
 
 class Steering:
@@ -82,6 +92,9 @@ class Steering:
         if isinstance(course, ToPoint):
             return self.guidance.to_point(course.north_m, course.east_m, t.north_m, t.east_m, t.down_m,
                                           altitude_m=course.altitude_m)
+        if isinstance(course, AlongTransit):
+            return self.guidance.along_transit(course.transit, self.clock.now() - course.start_s,
+                                               t.north_m, t.east_m, t.down_m)
         along = self.route.project(t.north_m, t.east_m, near_along_m=self._along_hint).along_m
         self._along_hint = along
         return self.guidance.along_route(course.plan, self.clock.now(), t.north_m, t.east_m, t.down_m, along)

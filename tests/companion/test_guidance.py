@@ -8,7 +8,6 @@ import math
 import pytest
 
 from companion.flight.guidance import (
-    MAX_VERTICAL_MPS,
     Guidance,
     Limits,
     Setpoint,
@@ -86,9 +85,11 @@ def test_the_route_wraps_at_the_last_corner() -> None:
 def test_every_setpoint_is_clamped_to_the_scenario_limits(setpoint: Setpoint) -> None:
     limits = Limits.of(PAPER)
     assert limits.max_speed_mps == 15.0
+    assert limits.max_climb_mps == PAPER.vehicle.climb_mps
+    assert limits.max_descent_mps == PAPER.vehicle.descent_mps
     out = clamp(setpoint, limits)
     assert math.hypot(out.north_mps, out.east_mps) <= 15.0 + 1e-9
-    assert abs(out.down_mps) <= MAX_VERTICAL_MPS
+    assert -limits.max_climb_mps - 1e-9 <= out.down_mps <= limits.max_descent_mps + 1e-9
     # Direction is kept.
     if math.hypot(setpoint.north_mps, setpoint.east_mps) > 0:
         assert math.atan2(out.east_mps, out.north_mps) == pytest.approx(
@@ -108,7 +109,7 @@ def test_far_away_guidance_never_exceeds_the_limits() -> None:
         along = guidance.route.project(north, east).along_m
         sp = guidance.along_route(plan, 0.5, north, east, down, along)
         assert math.hypot(sp.north_mps, sp.east_mps) <= 15.0 + 1e-9
-        assert abs(sp.down_mps) <= MAX_VERTICAL_MPS
+        assert -PAPER.vehicle.climb_mps <= sp.down_mps <= PAPER.vehicle.descent_mps
         sp = guidance.to_point(0.0, 0.0, north, east, down)
         assert math.hypot(sp.north_mps, sp.east_mps) <= 15.0 + 1e-9
 
