@@ -222,7 +222,8 @@ class Mission:
                     return "telemetry_lost"
                 if self.config.charges is not None and self.result.charges >= self.config.charges:
                     break
-                self._pre_roll(k)
+                g = state.global_location
+                self._pre_roll(k, resume=(g, int(model_of(s, "flight").return_energy[g])))
                 continue
             self._fly_slot(k, state, level, TelemetryFault.OFF_ROUTE in reading.faults)
             record(SlotRecord(k, k * slot_s, "route", state.global_location, state.cell, state.location,
@@ -273,20 +274,26 @@ class Mission:
         return must_go_home(self.scenario, fraction, t.north_m, t.east_m, -t.down_m,
                             self.config.landing_reserve)
 
-    def _pre_roll(self, k: int) -> None:
+    def _pre_roll(self, k: int, resume: tuple[int, int] | None = None) -> None:
         """Waiting on the route for slot k: hold the location's centre, but take the first slot's speed
-        up ahead of time (as between slots), so that it is flown at its speed from its start."""
+        up ahead of time (as between slots), so that it is flown at its speed from its start.
+
+        From a charge, `resume` is the state the flight world resumes in, (g, return_energy[g]): read
+        now, ahead of the slot, the battery would show what hovering until the slot has yet to spend
+        (and more than the flight can have left), and the speed-up would be skipped."""
         self._earlier = []  # hovering on the point
-        reading = self.mapper.read(self.vehicle.latest(), time.monotonic())
-        if reading.state is None or reading.state.energy == 0 or reading.faults:
-            log.info("slot %d: no speed-up ahead of the slot (state %s, faults %s)", k, reading.state,
-                     sorted(f.name.lower() for f in reading.faults))
-            return
-        state = reading.state
+        if resume is None:
+            reading = self.mapper.read(self.vehicle.latest(), time.monotonic())
+            if reading.state is None or reading.state.energy == 0 or reading.faults:
+                log.info("slot %d: no speed-up ahead of the slot (state %s, faults %s)", k, reading.state,
+                         sorted(f.name.lower() for f in reading.faults))
+                return
+            resume = (reading.state.global_location, reading.state.energy)
+        g, e = resume
         self._slot_boundary(k)
-        level = self.policy.speed_level(state.global_location, state.energy)
-        later = self._planned_speeds(state.global_location, state.energy, level)
-        self._steer_slot(k - 1, state, speed=0.0, ahead=[self.scenario.uav.speeds_mps[level], *later])
+        level = self.policy.speed_level(g, e)
+        later = self._planned_speeds(g, e, level)
+        self._steer_slot(k - 1, g, speed=0.0, ahead=[self.scenario.uav.speeds_mps[level], *later])
 
     def _fly_slot(self, k: int, state: FlightState, level: int, off_route: bool) -> None:
         s = self.scenario
@@ -296,7 +303,8 @@ class Mission:
             self._earlier = []
             return
         ahead = self._planned_speeds(state.global_location, state.energy, level)
-        self._steer_slot(k, state, speed=s.uav.speeds_mps[level], ahead=ahead)
+        self._steer_slot(k, state.global_location, speed=s.uav.speeds_mps[level], ahead=ahead,
+                         along_m=state.along_m)
 
     def _planned_speeds(self, g: int, e: int, level: int) -> list[float]:
         """The speeds of the slots after the one flown from (g, e) at `level`, as the policy will fly
@@ -310,11 +318,14 @@ class Mission:
             speeds.append(s.uav.speeds_mps[level])
         return speeds + [0.0] * (self._slots_each_side - len(speeds))
 
-    def _steer_slot(self, k: int, state: FlightState, *, speed: float, ahead: list[float]) -> None:
+    def _steer_slot(self, k: int, g: int, *, speed: float, ahead: list[float],
+                    along_m: float | None = None) -> None:
+        """Fly slot k from the centre of location g (`along_m`: where the UAV is, if read)."""
         slot_s = self.scenario.uav.slot_s
-        plan = SlotPlan(start_s=k * slot_s, start_along_m=self.steering.route.location_centre_along_m(
-            state.global_location), speed_mps=speed, duration_s=slot_s, next_speed_mps=ahead[0],
-            later_mps=tuple(ahead[1:]), earlier_mps=tuple(self._earlier), window_s=self._window_s)
-        self.steering.steer(AlongRoute(plan, state.along_m))
+        centre = self.steering.route.location_centre_along_m(g)
+        plan = SlotPlan(start_s=k * slot_s, start_along_m=centre, speed_mps=speed, duration_s=slot_s,
+                        next_speed_mps=ahead[0], later_mps=tuple(ahead[1:]),
+                        earlier_mps=tuple(self._earlier), window_s=self._window_s)
+        self.steering.steer(AlongRoute(plan, centre if along_m is None else along_m))
         self.mapper.expect_offsets(plan.boundary_offset_m, boundary_energy_units(plan, self.scenario))
         self._earlier = [speed, *self._earlier][: self._slots_each_side]
