@@ -106,6 +106,7 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
     # Only within the reading's resolution: the flight back costs the model's plan, and the
     # companion's own guidance to the point a little more (a unit or two on a long leg).
     mapper.expect_energy(int(model_of(s, "flight").return_energy[state.global_location]), tolerance=0)
+    mapper.expect_location(state.global_location)
     # Hover at the point left until the slot starts.
     steering.steer(centre)
     return resume

@@ -229,6 +229,9 @@ class Mission:
             record(SlotRecord(k, k * slot_s, "route", state.global_location, state.cell, state.location,
                               state.energy, level, round(state.along_m, 3), round(state.cross_m, 3), faults))
             self.mapper.expect_energy(max(state.energy - s.uav.energy_cost[level], 0))
+            off_route = TelemetryFault.OFF_ROUTE in reading.faults  # then the slot's speed waited
+            ahead = (state.global_location + s.advance[level]) % s.G
+            self.mapper.expect_location(None if off_route else ahead)
             k += 1
         self.result.end_slot = k
         return "done"
@@ -248,6 +251,7 @@ class Mission:
         log.warning("slot %d: woke %d slot(s) late; deciding slot %d", k, behind, k + behind)
         self.mapper.expect_energy(None)  # the model's prediction missed those slots: the battery says
         self.mapper.expect_offsets(0.0, 0.0)
+        self.mapper.expect_location(None)
         self._earlier = []
         return k + behind
 

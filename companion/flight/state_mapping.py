@@ -40,6 +40,13 @@ PLAUSIBLE_SLACK_UNITS = 2
 """Energy units a battery reading may exceed the model's prediction by, in the air, and be believed."""
 ENERGY_TOLERANCE_UNITS = 1
 """How far (units) a battery reading may stray from the model's prediction and the prediction stand."""
+LOCATION_TOLERANCE_STEPS = 0.75
+"""How far (location steps) the UAV may be from the centre of the location the model predicts and the
+prediction stand. Through a corner sharper than the slowest level can turn within the radio range
+(`policies.world.corners`: triangle's 143° at 5 m/s) the vehicle brakes and comes out 3 m behind the
+model's centre: read as it is, g is one location short, the next slot starts a location back, and
+the flight leaves the model's path for the rest of the battery. The guidance catches up such a lag
+within the slot; further off, the reading wins."""
 CARRY_LIMIT_S = 1.0
 """A reading is carried forward (or back) to another time only within this many autopilot seconds."""
 
@@ -222,6 +229,7 @@ class StateMapper:
         self._tolerance = ENERGY_TOLERANCE_UNITS
         self._along_offset_m = 0.0
         self._energy_offset_units = 0.0
+        self.predicted_location: int | None = None
 
     def expect_energy(self, energy: int | None, tolerance: int = ENERGY_TOLERANCE_UNITS) -> None:
         """What the model says the energy will be at the next reading (None: no prediction), and how
@@ -229,6 +237,11 @@ class StateMapper:
         resolution; a slot's cost is known better than a whole flight back from the station)."""
         self.predicted_energy = energy
         self._tolerance = tolerance
+
+    def expect_location(self, global_location: int | None) -> None:
+        """Where the model says the next reading will be (None: no prediction); it stands while the
+        UAV is within `LOCATION_TOLERANCE_STEPS` of that location's centre (the next reading only)."""
+        self.predicted_location = global_location
 
     def expect_offsets(self, along_m: float, energy_units: float) -> None:
         """Where the speed plan puts the vehicle at the next reading against the model's slot end:
@@ -275,8 +288,9 @@ class StateMapper:
             if t.in_air and predicted is not None and energy > predicted + PLAUSIBLE_SLACK_UNITS:
                 faults.add(TelemetryFault.BATTERY_IMPLAUSIBLE)
                 energy = predicted
-        g = global_location(self.scenario, projection.along_m - self._along_offset_m)
+        g = self._location(projection.along_m - self._along_offset_m, faults)
         self._along_offset_m = self._energy_offset_units = 0.0
+        self.predicted_location = None
         state = FlightState(
             cell=self.scenario.cell_of(g),
             location=g % self.scenario.L,
@@ -286,3 +300,14 @@ class StateMapper:
             cross_m=projection.cross_m,
         )
         return StateReading(state, frozenset(faults))
+
+    def _location(self, along_m: float, faults: set[TelemetryFault]) -> int:
+        """g at `along_m`, settled by the model's prediction when the UAV is near enough to it."""
+        g = global_location(self.scenario, along_m)
+        predicted = self.predicted_location
+        if predicted is None or faults & {TelemetryFault.JUMP, TelemetryFault.OFF_ROUTE}:
+            return g
+        length = self.route.length_m
+        gap = (along_m - self.route.location_centre_along_m(predicted) + length / 2) % length - length / 2
+        tolerance = LOCATION_TOLERANCE_STEPS * self.scenario.route.location_step_m
+        return predicted if abs(gap) <= tolerance else g

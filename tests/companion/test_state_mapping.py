@@ -123,3 +123,21 @@ def test_far_off_the_route_is_flagged() -> None:
     far = StateMapper(TINY).read(telemetry(5.0, -25.0), wall_now_s=100.0)
     assert TelemetryFault.OFF_ROUTE in far.faults
     assert far.state is not None and far.state.cross_m == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize(("north", "g"), [(4.5, 1), (5.5, 1), (9.0, 1), (1.0, 0)])
+def test_the_predicted_location_stands_within_three_quarters_of_a_step(north: float, g: int) -> None:
+    # Location 1's centre is 7.5 m north (5 m steps): 3 m behind it (4.5, in location 0) the model's 1
+    # stands, as after a sharp corner the guidance catches up; 6.5 m behind, the reading wins.
+    mapper = StateMapper(TINY)
+    mapper.expect_location(1)
+    reading = mapper.read(telemetry(north, 0.0), wall_now_s=100.0)
+    assert reading.state is not None and reading.state.global_location == g
+
+
+def test_a_predicted_location_settles_only_the_next_reading() -> None:
+    mapper = StateMapper(TINY)
+    mapper.expect_location(1)
+    mapper.read(telemetry(7.5, 0.0), wall_now_s=100.0)
+    reading = mapper.read(telemetry(4.5, 0.0, t=0.1), wall_now_s=100.0)
+    assert reading.state is not None and reading.state.global_location == 0
