@@ -12,9 +12,10 @@ always read beside how much learning it buys. The goal of issue 14 is ≥ 5,000 
 modes. The machine is shared: run it with `nice -n 10` and read the median, not the best run.
 
 `--gradient-steps` also times one gradient step of D3QL (a batch of `batch_size`, the network of
-`hidden`) both ways, in alternating blocks of 100 so that the machine's load falls on both alike:
+`hidden`) three ways, in alternating blocks of 100 so that the machine's load falls on all alike:
 the hand-written backward pass `set_squared_td_gradients` against `loss.backward()`, each
-followed by the same gradient clipping and Adam step.
+followed by the same gradient clipping and Adam step on the modules, and the training loop's
+`FlatLearner` (its steps taken 8 at a time, as the average mode does, sampling included).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import ast
 import statistics
 import time
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -67,7 +69,8 @@ def main() -> None:
               + f"; {updates} gradient step(s) of {batch} per {config.n_envs} env steps "
               f"({updates * batch / config.n_envs:g} sampled transitions per env step)", flush=True)
     if args.gradient_steps:
-        time_gradient_steps(d3ql.D3QLConfig().with_overrides(**overrides), scenario.A)
+        with d3ql.flushed_denormals():  # as `d3ql.train` runs
+            time_gradient_steps(d3ql.D3QLConfig().with_overrides(**overrides), scenario.A)
 
 
 def time_gradient_steps(config: d3ql.D3QLConfig, n_actions: int, blocks: int = 15,
@@ -101,7 +104,22 @@ def time_gradient_steps(config: d3ql.D3QLConfig, n_actions: int, blocks: int = 1
         nn.utils.clip_grad_norm_(online.parameters(), config.grad_clip)
         optimizer.step()
 
-    ways = {"hand-written backward": hand_written, "autograd backward": autograd}
+    flat_online = d3ql.DuelingQNetwork(n_actions, config.hidden)
+    learner = d3ql.FlatLearner(flat_online, config)
+    buffer = d3ql.ReplayBuffer(10 * b, np.random.default_rng(0))
+    for _ in range(10):
+        buffer.add(s.numpy(), a.numpy(), r.numpy(), discount.numpy(), span.numpy(),
+                   np.zeros(b, dtype=bool), s_next.numpy())
+
+    calls = [0]
+
+    def flat_learner() -> None:  # every eighth call takes the last eight steps at once
+        calls[0] += 1
+        if calls[0] % 8 == 0:
+            learner.learn(buffer, 8, 0.1, None, 0.99, config.learning_rate)
+
+    ways = {"hand-written backward": hand_written, "autograd backward": autograd,
+            "flat learner": flat_learner}
     times: dict[str, list[float]] = {name: [] for name in ways}
     for _ in range(blocks):
         for name, step in ways.items():

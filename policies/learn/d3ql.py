@@ -44,18 +44,30 @@ Choices beyond the paper, stated here so a reader can check them:
   the run.
 - Steps are environment slots: every environment of the batch advances one slot per iteration,
   charging slots included, and each counts as one step.
-- **Restarts** (`restart_every`, off by default): as in `policies.learn.qlearning`, each
-  environment can be put back at (0, E) on a staggered timer, so that the start state's chain
-  is flown again after the first battery. The restart is made at the environment's next
-  decision, after the transition it was flying has closed on its true successor, so no stored
-  transition ever ends at a state it did not reach.
+- **Restarts** (`restart_every`, every 100 slots in the discounted mode; `average_restart_every`,
+  off, in the average mode): as in `policies.learn.qlearning`, each environment is put back at
+  (0, E) on a staggered timer, so that the start state's chain is flown again after the first
+  battery. The discounted mode is judged by the value of (0, E), which rests on the first
+  battery's states: in the flight world the UAV comes back with less than E, and where costs
+  equal the locations advanced the start chain is never flown again, so without restarts those
+  states were seen once per environment, in the random flight before learning started. The
+  average mode's gain is decided on the recurrent cycle, not from (0, E). The restart is made at
+  the environment's next decision, after the transition it was flying has closed on its true
+  successor, so no stored transition ever ends at a state it did not reach.
+- **The learning is written out flat** (`FlatLearner`): the online network's parameters are views
+  of one flat tensor, and a gradient step is a hand-written forward and backward pass into one
+  flat gradient, the norm clip and one fused Adam call; the same algorithm as the modules with
+  autograd to float rounding (tested), in fewer operations. Denormal floats are flushed to zero
+  while training (`flushed_denormals`): Adam's second moments fall into that range and slowed
+  every step.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -67,9 +79,9 @@ from torch.nn import functional
 
 from policies.learn.d3ql_config import D3QLConfig, Objective
 
-__all__ = ["D3QLConfig", "DuelingQNetwork", "Objective", "Progress", "ReplayBuffer", "TrainResult",
-           "double_q_target", "dueling_q", "functional_q", "greedy_actions", "network_from_weights",
-           "set_squared_td_gradients", "train"]
+__all__ = ["D3QLConfig", "DuelingQNetwork", "FlatLearner", "Objective", "Progress", "ReplayBuffer",
+           "TrainResult", "double_q_target", "dueling_q", "flushed_denormals", "functional_q",
+           "greedy_actions", "network_from_weights", "set_squared_td_gradients", "train"]
 from policies.world.model import DEFAULT_WORLD, FloatArray, IntArray, World
 from policies.world.scenario import Scenario
 from policies.world.simulator import BatchSimulator
@@ -299,11 +311,39 @@ def seed_everything(seed: int, threads: int) -> None:
     torch.set_num_threads(threads)
 
 
+def _denormals_flushed() -> bool:
+    return float(torch.tensor([1e-39], dtype=torch.float32).mul(1.0)[0]) == 0.0
+
+
+@contextmanager
+def flushed_denormals() -> Iterator[None]:
+    """Denormal floats flushed to zero while inside, the previous setting restored after.
+
+    Adam's second moments of rarely moved weights (and the products of tiny gradients) fall into
+    the denormal range, where the CPU computes many times slower: unflushed, the fused Adam step
+    took 175 µs instead of 17 (`cProfile` of a training run), a third of the average mode's time.
+    The setting is the thread's floating-point state, seen by all code (numpy, Hypothesis), so
+    it is not left on.
+    """
+    before = _denormals_flushed()
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(before)
+
+
 def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None = None, *,
           report_every: int = 0, on_progress: Callable[[Progress], None] | None = None,
           world: World = DEFAULT_WORLD) -> TrainResult:
     """Train D3QL for `steps` environment steps in `world`; report the greedy policy every
-    `report_every` steps."""
+    `report_every` steps. Denormal floats are flushed to zero meanwhile (`flushed_denormals`)."""
+    with flushed_denormals():
+        return _train(scenario, steps, seed, config, report_every, on_progress, world)
+
+
+def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None, report_every: int,
+           on_progress: Callable[[Progress], None] | None, world: World) -> TrainResult:
     cfg = config or D3QLConfig()
     seed_everything(seed, cfg.torch_threads)
     rng = np.random.default_rng(seed)
@@ -312,12 +352,11 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     average = cfg.objective == "average"
     gamma = cfg.average_gamma if average else scenario.gamma
     updates = cfg.average_updates_per_iteration if average else cfg.updates_per_iteration
+    restart_every = cfg.average_restart_every if average else cfg.restart_every
     reward_scale = 1.0 / scenario.reward.omega
 
     online = DuelingQNetwork(A, cfg.hidden)
-    target = DuelingQNetwork(A, cfg.hidden)
-    target.load_state_dict(online.state_dict())
-    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate, fused=True)
+    learner = FlatLearner(online, cfg)
     buffer = ReplayBuffer(cfg.buffer_size, rng)
 
     iterations = max(1, math.ceil(steps / n))
@@ -340,7 +379,7 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
 
     # Restarts at (0, E) (as in policies.learn.qlearning): due on a staggered timer, made at the
     # environment's next decision, once the transition it was flying has closed on its true successor.
-    phase = (np.arange(n) * cfg.restart_every) // n if cfg.restart_every > 0 else np.zeros(n, dtype=np.int64)
+    phase = (np.arange(n) * restart_every) // n if restart_every > 0 else np.zeros(n, dtype=np.int64)
     restart_due = np.zeros(n, dtype=bool)
 
     checkpoints: list[Progress] = []
@@ -386,19 +425,17 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
         result = sim.step(actions)
         pending_reward[deciding] = result.reward[deciding]
         pending_slots += 1
-        if cfg.restart_every > 0:
-            restart_due |= (it + 1 + phase) % cfg.restart_every == 0
+        if restart_every > 0:
+            restart_due |= (it + 1 + phase) % restart_every == 0
 
         if it >= start_iteration and buffer.size >= cfg.batch_size:
             center = experience_reward / experience_slots if cfg.center_rewards and experience_slots else 0.0
             fraction = (it - start_iteration) / max(1, iterations - start_iteration)
-            for group in optimizer.param_groups:
-                group["lr"] = cfg.learning_rate * lr_ratio**fraction
+            learning_rate = cfg.learning_rate * lr_ratio**fraction
             swap_discount = swap_discount_sum / max(swaps, 1) if cfg.pool_away_periods else None
-            for _ in range(updates):
-                _gradient_step(online, target, optimizer, buffer, cfg, center, swap_discount, gamma)
+            learner.learn(buffer, updates, center, swap_discount, gamma, learning_rate)
             if (it - start_iteration) % target_every == 0:
-                target.load_state_dict(online.state_dict())
+                learner.update_target()
 
         done = (it + 1) * n
         if on_progress is not None and report_every > 0 and (
@@ -427,18 +464,116 @@ def train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None =
     )
 
 
-def _gradient_step(online: DuelingQNetwork, target: DuelingQNetwork, optimizer: torch.optim.Optimizer,
-                   buffer: ReplayBuffer, cfg: D3QLConfig, center: float,
-                   swap_discount: float | None, gamma: float) -> None:
-    """One step on the squared TD error of a uniform mini-batch."""
-    s, a, r, discount, span, s_next = buffer.sample(cfg.batch_size, swap_discount, gamma)
-    with torch.no_grad():
-        y = double_q_target(r, discount, span, functional_q(online.layers(), s_next)[0],
-                            functional_q(target.layers(), s_next)[0], center)
-        set_squared_td_gradients(online, s, a, y)
-    if cfg.grad_clip > 0:
-        nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
-    optimizer.step()
+class FlatLearner:
+    """The online network's parameters as views of one flat tensor, and the learning on it.
+
+    The module keeps its parameters (its forward pass, `state_dict` and greedy actions are
+    unchanged), but their storage is one flat tensor laid out `w1, b1, w2, b2, wv, wa, bv, ba`, so
+    the value and advantage heads are one `(1 + A) × hidden` layer, with `Q = V + A − mean(A)`
+    folded into its weights. The target network is a copy of the flat tensor. A gradient step is
+    then the forward pass of the batch's states and next states together (the online network
+    picks the next level), the backward pass written out as in `set_squared_td_gradients` but
+    through the merged head and into one flat gradient (each slice written in place), the
+    norm clip on that gradient and one fused Adam call on one tensor: about half the operations
+    of the step on the modules, the same algorithm (Adam with PyTorch's defaults, the clip of
+    `clip_grad_norm_`). The target network's values of all the iteration's mini-batches are
+    computed in one pass, since it changes only between iterations.
+    """
+
+    def __init__(self, online: DuelingQNetwork, cfg: D3QLConfig) -> None:
+        first, second = online.trunk[0], online.trunk[2]
+        assert isinstance(first, nn.Linear) and isinstance(second, nn.Linear)
+        params = [first.weight, first.bias, second.weight, second.bias, online.value.weight,
+                  online.advantage.weight, online.value.bias, online.advantage.bias]
+        self.cfg = cfg
+        self.n_actions = online.advantage.out_features
+        self.flat = torch.cat([p.detach().reshape(-1) for p in params])
+        self.grad = torch.zeros_like(self.flat)
+        self.exp_avg = torch.zeros_like(self.flat)
+        self.exp_avg_sq = torch.zeros_like(self.flat)
+        self.step = torch.zeros((), dtype=torch.float32)
+        self.target = self.flat.clone()
+        self._shapes = [tuple(p.shape) for p in params]
+        self._offsets = np.concatenate([[0], np.cumsum([p.numel() for p in params])]).astype(int)
+        for p, view in zip(params, self._split(self.flat), strict=True):
+            p.data = view  # the module now reads (and `state_dict` returns) the flat tensor's views
+        self.online_layers = self._layers(self.flat)
+        self.target_layers = self._layers(self.target)
+        self.grad_layers = self._layers(self.grad)
+        # Q = (V, A) · M: M's first row is ones (V), the rest I − 1/A (A − mean(A)); kept as Mᵀ.
+        a = self.n_actions
+        self._dueling_t = torch.cat([torch.ones(a, 1), torch.eye(a) - 1.0 / a], dim=1)
+
+    def _split(self, flat: torch.Tensor) -> list[torch.Tensor]:
+        o = self._offsets
+        return [flat[o[i]:o[i + 1]].view(shape) for i, shape in enumerate(self._shapes)]
+
+    def _layers(self, flat: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(w1, b1, w2, b2, head weight, head bias): the heads' rows are the value's, then A advantages."""
+        w1, b1, w2, b2, wv, _, _, _ = self._split(flat)
+        o = self._offsets
+        head_w = flat[o[4]:o[6]].view(1 + self.n_actions, wv.shape[1])
+        return w1, b1, w2, b2, head_w, flat[o[6]:o[8]]
+
+    def update_target(self) -> None:
+        self.target.copy_(self.flat)
+
+    def _q_head(self, layers: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The dueling combination `Q = V + A − mean(A)` folded into the merged head: Q's own
+        weights `Mᵀ·W` and bias `b·M`, with `Q = (V, A) · M` (one row of ones, then I − 1/A)."""
+        head_w, head_b = layers[4], layers[5]
+        return self._dueling_t.mm(head_w), self._dueling_t.mv(head_b)
+
+    @staticmethod
+    def forward(layers: tuple[torch.Tensor, ...], q_w: torch.Tensor, q_b: torch.Tensor,
+                x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Q of the dueling network through its folded head, and the two hidden activations."""
+        w1, b1, w2, b2 = layers[:4]
+        h1 = torch.relu(functional.linear(x, w1, b1))
+        h2 = torch.relu(functional.linear(h1, w2, b2))
+        return functional.linear(h2, q_w, q_b), h1, h2
+
+    @torch.no_grad()
+    def learn(self, buffer: ReplayBuffer, updates: int, center: float, swap_discount: float | None,
+              gamma: float, learning_rate: float) -> None:
+        """`updates` gradient steps, each on the squared TD error of its own uniform mini-batch."""
+        b, A = self.cfg.batch_size, self.n_actions
+        s, a, r, discount, span, s_next = buffer.sample(updates * b, swap_discount, gamma)
+        target_next = self.forward(self.target_layers, *self._q_head(self.target_layers), s_next)[0]
+        targets = target_next.view(updates, b, A).unbind(0)
+        bases = (r - center * span).view(updates, b).unbind(0)
+        discounts = discount.view(updates, b).unbind(0)
+        inputs = torch.cat([s.view(updates, b, 3), s_next.view(updates, b, 3)], dim=1).unbind(0)
+        indices = a.view(updates, b, 1).unbind(0)
+        # d mean((y − Q(s, a))²) / d Q(s, a) = −2·td / B, at the batch's own speed levels.
+        slopes = torch.zeros((updates, b, A)).scatter_(2, a.view(updates, b, 1), -2.0 / b).unbind(0)
+        w2 = self.online_layers[2]
+        g_w1, g_b1, g_w2, g_b2, g_head_w, g_head_b = self.grad_layers
+        clip = self.cfg.grad_clip
+        for x, base, discount_u, target_u, index, slope in zip(inputs, bases, discounts, targets, indices,
+                                                                slopes, strict=True):
+            q_w, q_b = self._q_head(self.online_layers)
+            q, h1, h2 = self.forward(self.online_layers, q_w, q_b, x)
+            s_u, q_s, h1, h2 = x[:b], q[:b], h1[:b], h2[:b]
+            y = base + discount_u * target_u.gather(1, q[b:].argmax(dim=1, keepdim=True)).squeeze(1)
+            g_q = slope * (y - q_s.gather(1, index).squeeze(1)).unsqueeze(1)
+            g_head = g_q.mm(self._dueling_t)
+            g_h2 = torch.ops.aten.threshold_backward(g_q.mm(q_w), h2, 0)
+            g_h1 = torch.ops.aten.threshold_backward(g_h2.mm(w2), h1, 0)
+            torch.mm(g_h1.t(), s_u, out=g_w1)
+            torch.sum(g_h1, dim=0, out=g_b1)
+            torch.mm(g_h2.t(), h1, out=g_w2)
+            torch.sum(g_h2, dim=0, out=g_b2)
+            torch.mm(g_head.t(), h2, out=g_head_w)
+            torch.sum(g_head, dim=0, out=g_head_b)
+            # The clip of `clip_grad_norm_` (× min(1, clip / (‖g‖ + 10⁻⁶))), as Adam's divisor.
+            scale = None
+            if clip > 0:
+                scale = torch.linalg.vector_norm(self.grad).add_(1e-6).div_(clip).clamp_(min=1.0)
+            self.step.add_(1)
+            torch._fused_adam_([self.flat], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.step],
+                               lr=learning_rate, beta1=0.9, beta2=0.999, weight_decay=0.0, eps=1e-8,
+                               amsgrad=False, maximize=False, grad_scale=scale)
 
 
 def network_from_weights(weights: dict[str, NDArray[Any]], n_actions: int) -> DuelingQNetwork:

@@ -53,8 +53,11 @@ class D3QLConfig:
     """Average objective only: the discount standing in for the long-run average (see module doc)."""
     average_updates_per_iteration: int = 8
     """Average objective only: gradient steps per iteration (more replay per slot; the budget stays slots)."""
-    restart_every: int = 0
-    """Slots between restarts of each environment at (0, E), staggered, at its next decision (0: never)."""
+    restart_every: int = 100
+    """Discounted objective: slots between restarts of each environment at (0, E), staggered, at its
+    next decision (0: never); the start value rests on first-battery states flown only from (0, E)."""
+    average_restart_every: int = 0
+    """Average objective only: `restart_every` for the gain, which the recurrent cycle decides (0: never)."""
     grad_clip: float = 10.0
     """Maximum gradient norm per step (0: no clipping)."""
     torch_threads: int = 1
@@ -91,6 +94,7 @@ D3QL_RANGES = {
     "average_gamma": Range(0.0, 1.0, high_open=True),
     "average_updates_per_iteration": Range(1, 1000),
     "restart_every": Range(0, 10**9),
+    "average_restart_every": Range(0, 10**9),
     "grad_clip": Range(0.0, 1e9),
     "torch_threads": Range(1, 256),
 }
