@@ -201,14 +201,17 @@ def test_a_rogue_system_heartbeating_first_does_not_take_the_link(
 
 def test_offboard_after_a_second_of_setpoints_and_a_refused_switch_asked_again(fly: Flight) -> None:
     # In real time: each refused request is a MAVLink round trip of wall time, hovering on tiny's
-    # battery; at speedup 5 a loaded machine's round trips left one unit too few for two route slots.
-    companion, mock = fly(["--slots", "2"], faults=["0:refuse_offboard:times=2"], speedup=1.0)
+    # battery. Tiny's 12 units leave 6-7 at the first slot after the spool-up, the second of
+    # streaming and two refusals: one route slot is what they always afford (two needed 7, and a
+    # loaded machine's round trips sometimes left 6); one shows the flight went on in OFFBOARD.
+    companion, mock = fly(["--slots", "1"], faults=["0:refuse_offboard:times=2"], speedup=1.0)
     assert companion.wait(timeout=40) == 0, companion.stderr()[-3000:]
     refused = [e for e in mock.events("command_refused") if "OFFBOARD" in e["text"]]
     assert len(refused) == 2
     into = [e for e in mock.events("mode") if e["to"] == "OFFBOARD"]
     assert into and into[0]["stream_s"] >= 0.9  # a second of the autopilot's time, streamed first
-    assert len(companion.route_slots()) == 2
+    assert len(companion.route_slots()) == 1
+    assert companion.summary()["outcome"] == "done"
 
 
 def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_lets_it(fly: Flight) -> None:
