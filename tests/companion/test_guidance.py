@@ -156,3 +156,33 @@ def test_steady_speed_plans_are_the_model_steps() -> None:
     assert plan.reference(0.5) == pytest.approx((15.0, 10.0))
     assert plan.boundary_offset_m == pytest.approx(0.0)
     assert boundary_energy_units(plan, PAPER) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_planned_transit_is_flown_at_its_velocity_ahead_and_pulled_to_its_position() -> None:
+    from policies.world.flight import plan_transit
+
+    guidance = Guidance(PAPER)
+    transit = plan_transit(PAPER, (30.0, 30.0, 2.0), (0.0, 0.0), (0.0, 7.5, PAPER.flight.altitude_m))
+    t = transit.duration_s / 2
+    (n, e, h), _ = transit.at(t)
+    _, (vn, ve, vu) = transit.at(t + 0.5)
+    on_plan = guidance.along_transit(transit, t, n, e, -h)
+    assert (on_plan.north_mps, on_plan.east_mps, on_plan.down_mps) == pytest.approx((vn, ve, -vu))
+    # 2 m east of the plan and 1 m high: pulled back west and down, on top of the plan's velocity
+    # (1 m low would ask for more than the climb limit the plan already flies at).
+    off_plan = guidance.along_transit(transit, t, n, e + 2.0, -h - 1.0)
+    assert off_plan.east_mps == pytest.approx(ve - 2.0)
+    assert off_plan.down_mps == pytest.approx(-vu + 1.0)
+    # Past its end the plan's end point is held.
+    end = guidance.along_transit(transit, transit.duration_s + 5.0, 0.0, 7.5, -PAPER.flight.altitude_m)
+    assert (end.north_mps, end.east_mps, end.down_mps) == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
+
+
+def test_a_planned_transit_far_from_the_vehicle_is_clamped_to_the_limits() -> None:
+    from policies.world.flight import plan_transit
+
+    guidance, limits = Guidance(PAPER), Limits.of(PAPER)
+    transit = plan_transit(PAPER, (30.0, 30.0, 2.0), (0.0, 0.0), (0.0, 7.5, PAPER.flight.altitude_m))
+    sp = guidance.along_transit(transit, 1.0, 500.0, -400.0, 100.0)
+    assert math.hypot(sp.north_mps, sp.east_mps) <= limits.max_speed_mps + 1e-9
+    assert -limits.max_climb_mps - 1e-9 <= sp.down_mps <= limits.max_descent_mps + 1e-9

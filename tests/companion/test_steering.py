@@ -11,9 +11,10 @@ from builders import telemetry
 
 from companion.flight.guidance import SlotPlan
 from companion.flight.state_mapping import JUMPS_BELIEVED_AFTER, battery_at, carried_to
-from companion.flight.steering import AlongRoute, Hover, Steering, ToPoint
+from companion.flight.steering import AlongRoute, AlongTransit, Hover, Steering, ToPoint
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Telemetry
+from policies.world.flight import plan_transit
 from policies.world.route import RouteGeometry
 from policies.world.scenario import load
 
@@ -65,6 +66,11 @@ def test_each_course_gives_its_setpoint_and_no_course_gives_none() -> None:
     steering.steer(AlongRoute(plan, along_m=2.5))
     along = steering.setpoint(here)
     assert along is not None and along.north_mps > 0  # the route's first leg runs north
+    # A planned leg, started now, from where the vehicle is to (7.5, 0) at the route's altitude.
+    transit = plan_transit(TINY, (2.5, 0.0, 8.0), (0.0, 0.0), (7.5, 0.0, TINY.flight.altitude_m))
+    steering.steer(AlongTransit(transit, start_s=clock.now()))
+    leg = steering.setpoint(here)
+    assert leg is not None and leg.north_mps > 0 and leg.down_mps < 0 and leg.east_mps == pytest.approx(0.0)
     steering.steer(None)
     assert steering.setpoint(here) is None
 
