@@ -70,7 +70,7 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
                                                             **event.details})
         if instruction.do is Do.FLY_TO:
             # Each leg flies the flight world's plan from where the vehicle is when the leg begins.
-            if legs.get(rtc.phase) is None:
+            if rtc.phase not in legs:
                 legs[rtc.phase] = AlongTransit(plan_transit(
                     s, (t.north_m, t.east_m, -t.down_m), (t.velocity_north_mps, t.velocity_east_mps),
                     (instruction.target_north_m, instruction.target_east_m,
@@ -78,8 +78,7 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
                      else instruction.target_altitude_m)), clock.now())
             course = legs[rtc.phase]
             if offboard:
-                if steering.course is not course:
-                    steering.steer(course)
+                steering.steer(course)
             else:
                 await manoeuvres.start_offboard(course)
                 offboard = True
@@ -102,11 +101,11 @@ async def fly_charge(k: int, state: FlightState, faults: tuple[str, ...], manoeu
         flight_log.record(SlotRecord(away, away * slot_s, "away"))
     flight_log.result.charges += 1
     flight_log.result.away_slots.append(resume - k)
-    # The flight world says what the battery holds on resuming (full, less the flight back).
-    # Only within the reading's resolution: the flight back costs the model's plan, and the
-    # companion's own guidance to the point a little more (a unit or two on a long leg).
-    mapper.expect_energy(int(model_of(s, "flight").return_energy[state.global_location]), tolerance=0)
-    mapper.expect_location(state.global_location)
+    # The flight world says what the battery holds on resuming (full, less the flight back), but
+    # only within the reading's resolution: a whole leg's cost, flown, is known less well than a
+    # slot's (the plan flown resumes 1-2 units above `return_energy` about one charge in six).
+    mapper.expect_energy(int(world.return_energy[g]), tolerance=0)
+    mapper.expect_location(g)
     # Hover at the point left until the slot starts.
     steering.steer(centre)
     return resume

@@ -91,7 +91,8 @@ class Mission:
         self.learning = learning
         self.scenario = s = config.scenario
         # The flight world (docs/flight-world.md): which levels the battery affords from each state.
-        self.affordable = model_of(s, "flight").flies
+        self.world = model_of(s, "flight")
+        self.affordable = self.world.flies
         self.vehicle = vehicle
         self.reporting: Reporting = reporting if reporting is not None else LogReporting()
         self.clock = AutopilotClock(config.speedup)
@@ -223,15 +224,16 @@ class Mission:
                 if self.config.charges is not None and self.result.charges >= self.config.charges:
                     break
                 g = state.global_location
-                self._pre_roll(k, resume=(g, int(model_of(s, "flight").return_energy[g])))
+                self._pre_roll(k, resume=(g, int(self.world.return_energy[g])))
                 continue
-            self._fly_slot(k, state, level, TelemetryFault.OFF_ROUTE in reading.faults)
+            off_route = TelemetryFault.OFF_ROUTE in reading.faults
+            self._fly_slot(k, state, level, off_route)
             record(SlotRecord(k, k * slot_s, "route", state.global_location, state.cell, state.location,
                               state.energy, level, round(state.along_m, 3), round(state.cross_m, 3), faults))
             self.mapper.expect_energy(max(state.energy - s.uav.energy_cost[level], 0))
-            off_route = TelemetryFault.OFF_ROUTE in reading.faults  # then the slot's speed waited
-            ahead = (state.global_location + s.advance[level]) % s.G
-            self.mapper.expect_location(None if off_route else ahead)
+            # Off the route the slot's speed waited: no location to expect.
+            next_g = (state.global_location + s.advance[level]) % s.G
+            self.mapper.expect_location(None if off_route else next_g)
             k += 1
         self.result.end_slot = k
         return "done"
