@@ -255,6 +255,7 @@ class StateMapper:
     ) -> StateReading:
         """Judge one snapshot; `stale_after_s` (wall seconds) overrides the default for this reading."""
         stale = self.stale_after_s if stale_after_s is None else stale_after_s
+        predicted_g, self.predicted_location = self.predicted_location, None  # this reading's only
         if t is None or wall_now_s - t.received_wall_s > stale:
             return StateReading(None, frozenset({TelemetryFault.STALE}))
         if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
@@ -288,9 +289,8 @@ class StateMapper:
             if t.in_air and predicted is not None and energy > predicted + PLAUSIBLE_SLACK_UNITS:
                 faults.add(TelemetryFault.BATTERY_IMPLAUSIBLE)
                 energy = predicted
-        g = self._location(projection.along_m - self._along_offset_m, faults)
+        g = self._location(projection.along_m - self._along_offset_m, predicted_g, faults)
         self._along_offset_m = self._energy_offset_units = 0.0
-        self.predicted_location = None
         state = FlightState(
             cell=self.scenario.cell_of(g),
             location=g % self.scenario.L,
@@ -301,10 +301,9 @@ class StateMapper:
         )
         return StateReading(state, frozenset(faults))
 
-    def _location(self, along_m: float, faults: set[TelemetryFault]) -> int:
+    def _location(self, along_m: float, predicted: int | None, faults: set[TelemetryFault]) -> int:
         """g at `along_m`, settled by the model's prediction when the UAV is near enough to it."""
         g = global_location(self.scenario, along_m)
-        predicted = self.predicted_location
         if predicted is None or faults & {TelemetryFault.JUMP, TelemetryFault.OFF_ROUTE}:
             return g
         length = self.route.length_m

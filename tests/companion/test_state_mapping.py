@@ -141,3 +141,12 @@ def test_a_predicted_location_settles_only_the_next_reading() -> None:
     mapper.read(telemetry(7.5, 0.0), wall_now_s=100.0)
     reading = mapper.read(telemetry(4.5, 0.0, t=0.1), wall_now_s=100.0)
     assert reading.state is not None and reading.state.global_location == 0
+
+
+def test_a_predicted_location_is_spent_by_a_reading_without_a_state() -> None:
+    mapper = StateMapper(TINY)
+    mapper.expect_location(1)
+    # Heard at wall 100 s, read at 200 s: stale, no state.
+    assert mapper.read(telemetry(7.5, 0.0), wall_now_s=200.0, stale_after_s=1.0).state is None
+    reading = mapper.read(telemetry(4.5, 0.0, t=0.1), wall_now_s=100.0)
+    assert reading.state is not None and reading.state.global_location == 0
