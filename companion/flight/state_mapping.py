@@ -255,7 +255,10 @@ class StateMapper:
     ) -> StateReading:
         """Judge one snapshot; `stale_after_s` (wall seconds) overrides the default for this reading."""
         stale = self.stale_after_s if stale_after_s is None else stale_after_s
-        predicted_g, self.predicted_location = self.predicted_location, None  # this reading's only
+        # The predicted location and the plan's offsets are this reading's only, state or not.
+        predicted_g, self.predicted_location = self.predicted_location, None
+        along_offset_m, energy_offset_units = self._along_offset_m, self._energy_offset_units
+        self._along_offset_m = self._energy_offset_units = 0.0
         if t is None or wall_now_s - t.received_wall_s > stale:
             return StateReading(None, frozenset({TelemetryFault.STALE}))
         if not all(math.isfinite(x) for x in (t.north_m, t.east_m, t.autopilot_time_s)):
@@ -282,15 +285,14 @@ class StateMapper:
             faults.add(TelemetryFault.BATTERY_UNKNOWN)
             energy = self.predicted_energy if self.predicted_energy is not None else 0
         else:
-            modelled = fraction + self._energy_offset_units * battery_fraction_per_unit(self.scenario)
+            modelled = fraction + energy_offset_units * battery_fraction_per_unit(self.scenario)
             energy = energy_from_battery(self.scenario, modelled, t.battery_resolution, self.predicted_energy,
                                          self._tolerance)
             predicted = self.predicted_energy
             if t.in_air and predicted is not None and energy > predicted + PLAUSIBLE_SLACK_UNITS:
                 faults.add(TelemetryFault.BATTERY_IMPLAUSIBLE)
                 energy = predicted
-        g = self._location(projection.along_m - self._along_offset_m, predicted_g, faults)
-        self._along_offset_m = self._energy_offset_units = 0.0
+        g = self._location(projection.along_m - along_offset_m, predicted_g, faults)
         state = FlightState(
             cell=self.scenario.cell_of(g),
             location=g % self.scenario.L,

@@ -150,3 +150,11 @@ def test_a_predicted_location_is_spent_by_a_reading_without_a_state() -> None:
     assert mapper.read(telemetry(7.5, 0.0), wall_now_s=200.0, stale_after_s=1.0).state is None
     reading = mapper.read(telemetry(4.5, 0.0, t=0.1), wall_now_s=100.0)
     assert reading.state is not None and reading.state.global_location == 0
+
+
+def test_the_plans_offsets_are_spent_by_a_reading_without_a_state() -> None:
+    mapper = StateMapper(TINY)
+    mapper.expect_offsets(3.0, 0.0)  # the plan puts the next reading 3 m ahead of the centre
+    assert mapper.read(telemetry(8.0, 0.0), wall_now_s=200.0, stale_after_s=1.0).state is None  # stale
+    reading = mapper.read(telemetry(5.5, 0.0, t=0.1), wall_now_s=100.0)
+    assert reading.state is not None and reading.state.global_location == 1  # 5.5 m, not 5.5 − 3
