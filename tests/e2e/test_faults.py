@@ -15,7 +15,9 @@ from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
 from mqtt_listener import MqttListener
 
+from companion.flight.state_mapping import ENERGY_TOLERANCE_UNITS
 from companion.ports import free_port
+from policies.world.scenario import load
 
 pytestmark = pytest.mark.e2e
 
@@ -150,12 +152,14 @@ def test_a_position_that_jumps_is_never_flown_on_the_vehicle_is_handed_to_hold(
 ) -> None:
     port = free_port()
     companion = companion_factory(port, tiny_policy)
-    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
-                                  seed=6)
-    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    # The reported position jumps 30 m north for 5 s of world time; the vehicle itself does not move.
-    assert mock.control({"fault": "gps_glitch", "north_m": 30.0, "duration_s": 5.0})["ok"]
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
+                                  speedup=ROUTE_FAULT_SPEEDUP, seed=6)
+    wait_until(lambda: len(companion.route_slots()) >= 1, timeout=30, what="a slot on the route")
+    # The reported position jumps 30 m north for 5 s of world time, from half a slot after the first
+    # slot on the route (the mock's time: the next slot is read glitched, whenever the test gets
+    # here); the vehicle itself does not move.
+    at_s = (companion.route_slots()[0]["slot"] + 0.5) * load("tiny").uav.slot_s
+    assert mock.control({"fault": "gps_glitch", "at": at_s, "north_m": 30.0, "duration_s": 5.0})["ok"]
     assert companion.wait(timeout=10) == 3
     assert companion.summary()["outcome"] == "position_jump"
     glitch_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "gps_glitch")
@@ -174,19 +178,36 @@ def test_an_unknown_battery_is_flown_on_the_models_prediction_and_said_so(
     companion = companion_factory(port, tiny_policy, extra=["--slots", "9"])
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
                                   speedup=ROUTE_FAULT_SPEEDUP, seed=9)
-    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    # Blind while flying slots on the route (not while charging, when no slot is decided).
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "battery_unknown", "duration_s": 3.0})["ok"]
+    wait_until(lambda: len(companion.route_slots()) >= 1, timeout=30, what="a slot on the route")
+    # Blind from half a slot after the first slot on the route, in the mock's world time (when the
+    # test gets there does not matter): the next two slots are read blind on the route, and the one
+    # after (tiny's battery affords three or four) too, where it may leave for the station. Another
+    # second covers a test that sends the request late on a loaded machine.
+    first = companion.route_slots()[0]
+    slot_s = load("tiny").uav.slot_s
+    assert mock.control({"fault": "battery_unknown", "at": (first["slot"] + 0.5) * slot_s,
+                         "duration_s": 4.0 * slot_s})["ok"]
     assert companion.wait(timeout=60) == 0, companion.stderr()[-2000:]
     truth = {r["slot"]: r for r in mock.truth("slot")}
-    blind = [r for r in companion.slots() if "battery_unknown" in r["faults"]]
-    assert len(blind) >= 2
+    records = companion.slots()
+    blind = [r for r in records if "battery_unknown" in r["faults"]]
+    assert len([r for r in blind if r["kind"] == "route"]) >= 1 and len(blind) >= 2, records
+    # The first slot on the route is read from the battery, with no prediction to settle it.
+    assert first["energy"] == truth[first["slot"]]["energy_units"]
+    costs = load("tiny").uav.energy_cost
+    before = {r["slot"] + 1: r for r in records if r["kind"] == "route"}
     for record in blind:
         assert not truth[record["slot"]]["battery_reported"]
         if record["kind"] == "route":
-            # The prediction (last energy minus the level's cost) is what the battery really held.
-            assert record["energy"] == truth[record["slot"]]["energy_units"]
+            # Flown on the model's prediction: the last slot's energy less its level's cost ...
+            last = before[record["slot"]]
+            assert record["energy"] == last["energy"] - costs[last["speed_level"]]
+            # ... which the battery, had it been read, would have let stand: the model's e stands
+            # for a true energy in [e, e + 1), so a battery a hair under a unit boundary reads one
+            # less (companion.flight.state_mapping.energy_from_battery).
+            true_energy = truth[record["slot"]]["energy_units"]
+            assert abs(record["energy"] - true_energy) <= ENERGY_TOLERANCE_UNITS
+
 
 def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
