@@ -21,8 +21,8 @@ from sitl_mock.clock import WorldClock
 from sitl_mock.commands import ACCEPTED, execute
 from sitl_mock.control import open_control_channel
 from sitl_mock.draws import CommonDraws
-from sitl_mock.faults import Fault, FaultEffects, FaultSchedule
-from sitl_mock.flight import FlightController, Px4Behaviour
+from sitl_mock.faults import ROUTE_ALTITUDE_TOLERANCE_M, Fault, FaultEffects, FaultSchedule
+from sitl_mock.flight import FlightController, LandedState, Px4Behaviour
 from sitl_mock.geodesy import Origin
 from sitl_mock.iot import IoTNodes
 from sitl_mock.iot_publisher import BrokerAddress, IoTPublisher
@@ -219,7 +219,7 @@ class Autopilot:
 
     def tick(self) -> None:
         now = self.clock.now()
-        for fault in self.schedule.due(now):
+        for fault in self.schedule.due(now, self.holds):
             self.apply_fault(fault, now)
         down = self.faults.link_down(now)
         for link in self.links:
@@ -296,11 +296,20 @@ class Autopilot:
     def inject(self, fault: Fault) -> float:
         """A fault from the control channel: applied now, or at its time."""
         now = self.clock.now()
-        if fault.at_s is None or fault.at_s <= now:
+        if fault.when is None and (fault.at_s is None or fault.at_s <= now):
             self.apply_fault(fault, now)
         else:
             self.schedule.add(fault)
         return now
+
+    def holds(self, when: str) -> bool:
+        """Whether the vehicle is in the state a fault waits for (sitl_mock.faults.CONDITIONS)."""
+        c, m = self.controller, self.controller.motion
+        if when == "offboard_over_route":
+            return (c.mode is FlightMode.OFFBOARD and c.armed and c.landed_state is LandedState.IN_AIR
+                    and self.route.project(m.north, m.east, self.along).cross_m <= self.over_route_m
+                    and abs(-m.down - self.scenario.flight.altitude_m) <= ROUTE_ALTITUDE_TOLERANCE_M)
+        raise ValueError(f"unknown condition {when!r}")
 
     def apply_fault(self, fault: Fault, now: float) -> None:
         f, kind = self.faults, fault.kind

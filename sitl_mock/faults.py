@@ -14,11 +14,20 @@ Every fault is a `Fault(kind, at_s, args)`; times and durations are world second
   (TEMPORARILY_REJECTED), as PX4 refuses one that comes before it counts the stream as alive.
 - `pilot_takeover`: a pilot switches the vehicle to POSCTL (holds position, sticks centred).
 - `iot_stop` (`duration_s`, default forever): the IoT nodes stop sending.
+
+A fault may also wait for a state of the vehicle (`when`, after `at_s` if both are given), judged by
+the mock at each step of its world, so that a test's fault falls where it means it to whenever the
+test got round to sending it (a loaded machine delays the test, not the world):
+
+- `offboard_over_route`: armed, in the air, in OFFBOARD, within `over_route_m` of the route and
+  `ROUTE_ALTITUDE_TOLERANCE_M` of its altitude: a companion flying its slots, not landing, charging
+  or taking off.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +43,15 @@ KINDS: dict[str, dict[str, float]] = {
 }
 
 
+CONDITIONS = ("offboard_over_route",)
+"""The states a fault may wait for (`Fault.when`)."""
+
+ROUTE_ALTITUDE_TOLERANCE_M = 1.0
+"""How far from the route's altitude the vehicle still flies the route (`offboard_over_route`): well
+inside the height (2 m) at which the companion hands a landing to PX4, so that no LAND is due
+within a second of world time."""
+
+
 class FaultError(ValueError):
     """A fault request that cannot be understood; the message says what and where."""
 
@@ -44,12 +62,15 @@ class Fault:
     at_s: float | None
     """World time to start; None: at once."""
     args: dict[str, float] = field(default_factory=dict)
+    when: str | None = None
+    """A state (one of `CONDITIONS`) to wait for, from `at_s` on; None: none."""
 
     def arg(self, name: str) -> float:
         return self.args.get(name, KINDS[self.kind][name])
 
 
-def _checked(kind: str, at_s: float | None, args: dict[str, Any], where: str) -> Fault:
+def _checked(kind: str, at_s: float | None, args: dict[str, Any], where: str,
+             when: str | None = None) -> Fault:
     if kind not in KINDS:
         raise FaultError(f"{where}: unknown fault {kind!r} (expected one of {', '.join(KINDS)})")
     clean: dict[str, float] = {}
@@ -68,7 +89,10 @@ def _checked(kind: str, at_s: float | None, args: dict[str, Any], where: str) ->
         raise FaultError(f"{where}: battery_jump needs exactly one of to=FRACTION or by=CHANGE")
     if at_s is not None and not (math.isfinite(at_s) and at_s >= 0):
         raise FaultError(f"{where}: start time {at_s!r} must be a non-negative number of seconds")
-    return Fault(kind, at_s, clean)
+    if when is not None and when not in CONDITIONS:
+        expected = ", ".join(CONDITIONS)
+        raise FaultError(f"{where}: unknown condition when={when!r} (expected one of {expected})")
+    return Fault(kind, at_s, clean, when)
 
 
 def parse_schedule_entry(text: str) -> Fault:
@@ -92,15 +116,19 @@ def parse_schedule_entry(text: str) -> Fault:
 
 
 def parse_request(request: dict[str, Any], where: str = "control") -> Fault:
-    """A control-channel request `{"fault": KIND, "at": S (optional), NAME: VALUE, ...}`."""
+    """A control-channel request `{"fault": KIND, "at": S, "when": CONDITION (both optional),
+    NAME: VALUE, ...}`."""
     kind = request.get("fault")
     if not isinstance(kind, str):
         raise FaultError(f"{where}: a fault request needs \"fault\": KIND")
     at = request.get("at")
     if at is not None and (isinstance(at, bool) or not isinstance(at, int | float)):
         raise FaultError(f"{where}: \"at\" must be a number of world seconds, got {at!r}")
-    args = {k: v for k, v in request.items() if k not in ("fault", "at")}
-    return _checked(kind, None if at is None else float(at), args, where)
+    when = request.get("when")
+    if when is not None and not isinstance(when, str):
+        raise FaultError(f"{where}: \"when\" must be one of {', '.join(CONDITIONS)}, got {when!r}")
+    args = {k: v for k, v in request.items() if k not in ("fault", "at", "when")}
+    return _checked(kind, None if at is None else float(at), args, where, when)
 
 
 @dataclass
@@ -134,7 +162,8 @@ class FaultEffects:
 
 
 class FaultSchedule:
-    """Pending faults in start order; `due(now)` hands over those whose time has come."""
+    """Pending faults in start order; `due(now, holds)` hands over those whose time has come and
+    whose condition, if any, `holds` now."""
 
     def __init__(self, faults: list[Fault]) -> None:
         self._pending = sorted(faults, key=lambda f: f.at_s or 0.0)
@@ -143,9 +172,9 @@ class FaultSchedule:
         self._pending.append(fault)
         self._pending.sort(key=lambda f: f.at_s or 0.0)
 
-    def due(self, now: float) -> list[Fault]:
-        ready = [f for f in self._pending if (f.at_s or 0.0) <= now]
-        self._pending = [f for f in self._pending if (f.at_s or 0.0) > now]
+    def due(self, now: float, holds: Callable[[str], bool] = lambda when: True) -> list[Fault]:
+        ready = [f for f in self._pending if (f.at_s or 0.0) <= now and (f.when is None or holds(f.when))]
+        self._pending = [f for f in self._pending if f not in ready]
         return ready
 
     def __len__(self) -> int:

@@ -17,10 +17,7 @@ from typing import Any
 
 from policies.world.route import RouteGeometry
 from policies.world.scenario import load
-
-# How close to the route's altitude "flying the route" is: well above the height (2 m) at which
-# the companion hands a landing to PX4, so no LAND can be due within a second of world time.
-ROUTE_ALTITUDE_TOLERANCE_M = 1.0
+from sitl_mock.faults import ROUTE_ALTITUDE_TOLERANCE_M
 
 
 class MockAutopilot:

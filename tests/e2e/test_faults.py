@@ -54,11 +54,10 @@ def test_a_link_drop_and_a_broker_outage_lose_no_packet(
     wait_until(lambda: mock.status()["packets_published"] > 20 and len(companion.route_slots()) >= 6,
                timeout=30, what="packets again after the outage")
     # The MAVLink link drops for 2 s of world time while the companion flies the route in OFFBOARD
-    # (not while it lands, charges or takes off: no failsafe would trip then): the autopilot's
-    # offboard failsafe takes the vehicle (POSCTL); the companion lets go, says the link was lost, and
-    # goes on collecting.
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]
+    # (not while it lands, charges or takes off: no failsafe would trip then; the mock waits for that
+    # state itself, however late the test is): the autopilot's offboard failsafe takes the vehicle
+    # (POSCTL); the companion lets go, says the link was lost, and goes on collecting.
+    assert mock.control({"fault": "link_drop", "when": "offboard_over_route", "duration_s": 2.0})["ok"]
     wait_until(lambda: "the link was lost for" in companion.stderr(),
                timeout=15, what="the companion to let go after the link drop")
     assert mock.events("offboard_lost"), "the link drop did not trip the offboard failsafe"
@@ -217,11 +216,12 @@ def test_telemetry_that_stops_ends_the_flight_without_a_wild_command(
     companion = companion_factory(port, tiny_policy)
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
                                   speedup=ROUTE_FAULT_SPEEDUP, seed=11)
-    wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    # Silence, while the companion flies its slots in OFFBOARD, for 30 s: MAVSDK calls the link lost
-    # after 3 s, and the companion gives up after three slots without a state.
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "link_drop", "duration_s": 30.0})["ok"]
+    wait_until(lambda: len(companion.route_slots()) >= 1, timeout=30, what="a slot on the route")
+    # Silence, while the companion flies its slots in OFFBOARD, for 30 s, from half a slot after its
+    # first slot on the route (the mock's time, whenever the test gets here): MAVSDK calls the link
+    # lost after 3 s, and the companion gives up after three slots without a state.
+    at_s = (companion.route_slots()[0]["slot"] + 0.5) * load("tiny").uav.slot_s
+    assert mock.control({"fault": "link_drop", "at": at_s, "duration_s": 30.0})["ok"]
     assert companion.wait(timeout=20) == 3
     assert companion.summary()["outcome"] == "telemetry_lost"
     stale = [r for r in companion.slots() if r["kind"] == "no_state"]

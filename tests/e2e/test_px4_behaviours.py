@@ -217,8 +217,8 @@ def test_offboard_after_a_second_of_setpoints_and_a_refused_switch_asked_again(f
 def test_offboard_loss_without_rc_is_the_autopilots_return_and_the_companion_lets_it(fly: Flight) -> None:
     # PX4's own 1 s COM_OF_LOSS_T (world time), so that the 2 s link drop below trips the failsafe.
     companion, mock = fly(seed=8, extra=["--param", "COM_OF_LOSS_T=1"])
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "link_drop", "duration_s": 2.0})["ok"]  # > COM_OF_LOSS_T: the failsafe
+    # Flying the route in OFFBOARD (the mock waits for that itself); 2 s > COM_OF_LOSS_T: the failsafe.
+    assert mock.control({"fault": "link_drop", "when": "offboard_over_route", "duration_s": 2.0})["ok"]
     assert companion.wait(timeout=20) == 3  # the link was lost (not a takeover): telemetry_lost
     assert companion.summary()["outcome"] == "telemetry_lost"
     lost = mock.events("offboard_lost")

@@ -13,7 +13,7 @@ from policies.world.route import battery_fraction_per_unit, energy_units
 from policies.world.scenario import load
 from sitl_mock.battery import Battery, units_per_slot
 from sitl_mock.draws import CommonDraws
-from sitl_mock.faults import FaultError, parse_request, parse_schedule_entry
+from sitl_mock.faults import FaultError, FaultSchedule, parse_request, parse_schedule_entry
 from sitl_mock.iot import IoTNodes, Packet
 from sitl_mock.kinematics import Limits, Motion, step
 from sitl_mock.link import LinkAddress
@@ -101,6 +101,20 @@ def test_fault_requests_parse_or_say_what_is_wrong() -> None:
             parse_schedule_entry(text)
     with pytest.raises(FaultError, match="needs \"fault\""):
         parse_request({"kind": "link_drop"})
+
+
+def test_a_fault_that_waits_for_a_state_falls_when_it_holds_and_its_time_has_come() -> None:
+    waiting = parse_request({"fault": "link_drop", "when": "offboard_over_route", "duration_s": 2})
+    assert (waiting.when, waiting.at_s, waiting.args) == ("offboard_over_route", None, {"duration_s": 2})
+    later = parse_request({"fault": "iot_stop", "at": 10, "when": "offboard_over_route"})
+    schedule = FaultSchedule([waiting, later])
+    assert schedule.due(20.0, lambda when: False) == [] and len(schedule) == 2
+    assert schedule.due(5.0, lambda when: when == "offboard_over_route") == [waiting]
+    assert schedule.due(20.0, lambda when: True) == [later] and len(schedule) == 0
+    for request, message in [({"fault": "link_drop", "when": "landing"}, "unknown condition when='landing'"),
+                             ({"fault": "link_drop", "when": 3}, "\"when\" must be one of")]:
+        with pytest.raises(FaultError, match=message):
+            parse_request(request)
 
 
 def test_link_urls() -> None:
