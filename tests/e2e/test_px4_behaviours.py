@@ -155,8 +155,9 @@ def test_sigterm_during_the_autopilots_land_leaves_it_landing(fly: Flight) -> No
 def test_a_battery_claiming_full_in_flight_is_not_believed(fly: Flight) -> None:
     companion, mock = fly(["--charges", "1"], seed=6)
     wait_until(lambda: len(companion.route_slots()) >= 2, timeout=30, what="two slots on the route")
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "battery_misreport", "to": 1.0, "duration_s": 6.0})["ok"]
+    # While it flies the route in OFFBOARD (the mock waits for that itself, however late the test is).
+    assert mock.control({"fault": "battery_misreport", "when": "offboard_over_route", "to": 1.0,
+                         "duration_s": 6.0})["ok"]
     assert companion.wait(timeout=60) == 0, companion.stderr()[-3000:]
     depleted = [r for r in companion.slots() if r["kind"] == "depleted"]
     assert depleted
@@ -235,8 +236,8 @@ def test_px4s_battery_failsafe_is_let_be(fly: Flight, ground_station: tuple[int,
     gcs.conn.mav.param_set_send(1, 1, b"COM_LOW_BAT_ACT", struct.unpack("<f", struct.pack("<i", 3))[0],
                                 M.MAV_PARAM_TYPE_INT32)
     wait_until(lambda: bool(mock.events("param_set")), timeout=10, what="COM_LOW_BAT_ACT set")
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "battery_jump", "to": 0.065})["ok"]  # below BAT_CRIT_THR 7 %
+    # Below BAT_CRIT_THR 7 %, while the companion flies the route in OFFBOARD (the mock waits for it).
+    assert mock.control({"fault": "battery_jump", "when": "offboard_over_route", "to": 0.065})["ok"]
     assert companion.wait(timeout=15) == 4
     jump_t = next(e["t"] for e in mock.events("fault") if e["fault"] == "battery_jump")
     failsafes = [e["to"] for e in mock.events("mode") if e["t"] >= jump_t and e["source"] == "failsafe"]
