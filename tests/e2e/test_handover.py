@@ -28,9 +28,10 @@ def test_a_pilot_taking_over_stops_the_companion_which_never_switches_back(
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny", speedup=SPEEDUP,
                                   seed=4)
     wait_until(lambda: len(companion.route_slots()) >= 3, timeout=30, what="three slots on the route")
-    # The pilot takes a vehicle the companion flies on the route (not one landing or charging).
-    wait_until(mock.flying_offboard_over_route, timeout=30, what="the vehicle flying OFFBOARD over the route")
-    assert mock.control({"fault": "pilot_takeover"})["ok"]
+    # The pilot takes a vehicle the companion flies on the route (not one landing or charging: the
+    # mock waits for that state itself, however late the test is).
+    assert mock.control({"fault": "pilot_takeover", "when": "offboard_over_route"})["ok"]
+    wait_until(lambda: taken_over(mock), timeout=30, what="the pilot's takeover")
     taken = time.monotonic()
     # The companion lets go at once: it stops, says why, and hands nothing back (exit code 4).
     assert companion.wait(timeout=5) == 4
@@ -64,7 +65,8 @@ def test_after_a_takeover_no_setpoint_reaches_the_vehicle_though_the_companion_l
     before = mock.status()["setpoints_received"]
     time.sleep(0.2)
     assert mock.status()["setpoints_received"] > before + 10  # streaming (≥ 125 Hz of wall time here)
-    assert mock.control({"fault": "pilot_takeover"})["ok"]
+    assert mock.control({"fault": "pilot_takeover", "when": "offboard_over_route"})["ok"]
+    wait_until(lambda: taken_over(mock), timeout=30, what="the pilot's takeover")
     taken = time.monotonic()
     counts: list[tuple[float, int]] = []
     while time.monotonic() - taken < 3.0:
@@ -97,6 +99,11 @@ def test_sigterm_hands_the_vehicle_back_in_hold_and_says_offline(
     assert (last_mode["from"], last_mode["to"], last_mode["source"]) == ("OFFBOARD", "HOLD", "command")
     assert mock.status()["mode"] == "HOLD"
     assert retained_status(mosquitto.url, "sig1")["state"] == "offline"
+
+def taken_over(mock: MockAutopilot) -> bool:
+    """The mock has applied the pilot's takeover (it may have waited for the route)."""
+    return any(e["fault"] == "pilot_takeover" for e in mock.events("fault"))
+
 
 def retained_status(url: str, uav_id: str) -> dict[str, Any]:
     """The retained status a ground station would read on connecting."""
