@@ -100,6 +100,10 @@ class FlightController:
         # UserModeIntention's _nav_state_after_disarming (AUTO_LOITER at boot).
         self.mode_after_disarm = FlightMode.HOLD
         self.terminated = False
+        self.offboard_intended = False
+        """An offboard-loss failsafe has the vehicle and the user's intended mode is still OFFBOARD: fresh
+        setpoints clear the failsafe and the vehicle is back in OFFBOARD (`step`). A mode command, a
+        pilot's takeover, a battery failsafe or a disarm ends that intention."""
         self.offboard_refusals = 0  # the refuse_offboard fault
         self.stream_since = -math.inf  # when the current unbroken setpoint stream began
         self.battery_warning = 0  # index into BATTERY_WARNINGS: none, low, critical, emergency
@@ -158,6 +162,7 @@ class FlightController:
         if not self.motion.on_ground and not force:
             raise CommandRefusedError("Disarming denied: not landed")  # Commander::disarm: DENIED
         self.armed = False
+        self.offboard_intended = False  # UserModeIntention::onDisarm: the mode after disarming instead
         self.on_event("disarmed", f"Disarmed by {reason}", {"reason": reason})
         # UserModeIntention::onDisarm: back to the last user-chosen mode that allows arming.
         after = self.mode_after_disarm
@@ -167,6 +172,7 @@ class FlightController:
     def takeoff(self, now: float, height_m: float | None = None) -> None:
         """NAV_TAKEOFF: PX4 takes it also while disarmed (the climb starts at arming)."""
         self._refuse_if_terminated()
+        self.offboard_intended = False  # the user now intends TAKEOFF
         minimum = self.params["MIS_TAKEOFF_ALT"]
         if height_m is None:
             height_m = minimum
@@ -192,6 +198,9 @@ class FlightController:
             raise CommandRefusedError("Switching to OFFBOARD denied (refuse_offboard fault)")
         if not mode.prevents_arming:
             self.mode_after_disarm = mode
+        # UserModeIntention::change: the user's intended mode is now `mode` (even the one the vehicle is
+        # already in, e.g. the failsafe's POSCTL): a failsafe that clears leaves the vehicle in it.
+        self.offboard_intended = False
         if mode is self.mode:
             return
         self._enter(mode, now, source)
@@ -266,11 +275,22 @@ class FlightController:
         if actions is None or warning < 2 or not self.armed or self.motion.on_ground:
             return
         action = actions[warning - 2]
+        # The battery's action stays while its warning does (failsafe.cpp checkStateAndMode): offboard
+        # setpoints coming back no longer return the vehicle to OFFBOARD.
+        self.offboard_intended = False
         if self.mode is FlightMode.LAND or (action == RETURN and self.mode is FlightMode.RTL):
             return
         self._failsafe(action, now, f"battery {name}")
 
     def step(self, now: float, dt: float) -> None:
+        if self.offboard_intended and self.armed and self.setpoint_fresh(now):
+            # The offboard signal is back (the same COM_OF_LOSS_T rule that lost it,
+            # HealthAndArmingChecks/checks/offboardCheck.cpp): the mode fallback clears
+            # (ClearCondition::WhenConditionClears, framework.cpp removeAction) and the vehicle flies the
+            # user's intended mode again, OFFBOARD (Commander.cpp: nav_state = modeFromAction(None,
+            # user intention)).
+            self.offboard_intended = False
+            self._enter(FlightMode.OFFBOARD, now, "failsafe cleared")
         # Disarmed, there is nothing to fail safe from.
         if self.mode is FlightMode.OFFBOARD and self.armed and not self.setpoint_fresh(now):
             action = self.offboard_loss_action()
@@ -278,6 +298,9 @@ class FlightController:
             self.on_event("offboard_lost", f"Failsafe: offboard control lost (no setpoint for {age:.1f} s)",
                           {"age_s": round(age, 3), "action": action})
             self._failsafe(action, now, "offboard lost")
+            # failsafe.cpp checkModeFallback: the action is the mode fallback of the user's intended mode,
+            # which stays OFFBOARD (terminate never clears; a disarm changes the intention).
+            self.offboard_intended = self.armed and not self.terminated
         self._battery_failsafe(now)
         self.target = self._mode_target() if self.armed else Target((0.0, 0.0, 0.0), None)
         if self.armed and self.motion.on_ground and now < self.armed_at + self.params["COM_SPOOLUP_TIME"]:

@@ -165,6 +165,40 @@ def test_offboard_loss_as_px4_applies_it(mock_autopilot_factory: Callable[..., M
     assert len(mock.events("offboard_lost")) == 1
 
 
+@pytest.mark.parametrize("between", ["nothing", "mode_command", "pilot_takeover"])
+def test_the_offboard_loss_failsafe_clears_when_the_setpoints_come_back(
+        mock_autopilot_factory: Callable[..., MockAutopilot], ground_station: GroundStation,
+        between: str) -> None:
+    """failsafe.cpp checkStateAndMode adds the offboard loss as the mode fallback with the default
+    ClearCondition::WhenConditionClears (framework.h), and the user's intended mode stays OFFBOARD: fresh
+    setpoints put the vehicle back in OFFBOARD by themselves, unless someone chose a mode meanwhile."""
+    gcs = ground_station
+    mock = start_paper(mock_autopilot_factory, gcs)  # RC present, COM_OBL_RC_ACT 0: POSCTL
+    take_off(gcs)
+    fly_offboard(gcs)  # streams until OFFBOARD shows, then stops: the failsafe follows
+    gcs.wait_mode(POSCTL, timeout=10)
+    lost = mock.events("offboard_lost")
+    assert len(lost) == 1 and lost[0]["action"] == "position"
+    if between == "mode_command":  # a ground station chooses the mode the failsafe already flies
+        assert gcs.set_mode(POSCTL) == M.MAV_RESULT_ACCEPTED
+    elif between == "pilot_takeover":
+        assert mock.control({"fault": "pilot_takeover"})["ok"]
+    # The setpoints come back, for a good while (COM_OF_LOSS_T is 1 s here).
+    received = mock.status()["setpoints_received"]
+    messages = gcs.pump(2.0, send=lambda: gcs.velocity_setpoint(0.0, 2.0, 0.0))
+    assert mock.status()["setpoints_received"] >= received + 20  # they did reach the mock
+    modes = [(e["to"], e["source"]) for e in mock.events("mode") if e["t"] >= lost[0]["t"]]
+    shown = {(m.custom_mode >> 16) & 0xFF for m in messages if m.get_type() == "HEARTBEAT"}
+    if between == "nothing":
+        assert modes == [("POSCTL", "failsafe"), ("OFFBOARD", "failsafe cleared")], modes
+        assert OFFBOARD in shown
+        assert mock.status()["mode"] == "OFFBOARD"
+    else:
+        assert modes == [("POSCTL", "failsafe")], modes
+        assert shown == {POSCTL}
+        assert mock.status()["mode"] == "POSCTL"
+
+
 @pytest.mark.parametrize("obl", [6, 7])
 def test_offboard_loss_terminate_and_disarm_cut_the_motors(
         mock_autopilot_factory: Callable[..., MockAutopilot], ground_station: GroundStation,
