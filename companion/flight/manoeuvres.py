@@ -253,7 +253,8 @@ class Manoeuvres:
                     self.reporting.event("mode", {"from": mode.value, "to": t.flight_mode.value})
                 mode = t.flight_mode
             after_gap_s = gaps.seen(t.received_wall_s, self.clock.speedup)
-            takeover = self.authority.observe(t.flight_mode, t.armed, t.in_air, after_link_gap_s=after_gap_s)
+            takeover = self.authority.observe(t.flight_mode, t.armed, t.in_air, after_link_gap_s=after_gap_s,
+                                              received_wall_s=t.received_wall_s)
             if takeover is not None:
                 self.steering.steer(None)
                 details: dict[str, object] = {"mode": t.flight_mode.value, "message": takeover.describe()}

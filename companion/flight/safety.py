@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import signal
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,6 +39,12 @@ STALE_STEER_MIN_WALL_S = 0.5
 fast the autopilot's clock runs: a busy machine may leave the newest message unread that long."""
 
 
+def link_silent(since_wall_s: float, now_wall_s: float, speedup: float) -> bool:
+    """Whether `since_wall_s` .. `now_wall_s` (wall clock) is a silence of LINK_LOST_S or more of the
+    autopilot's time at `speedup`: the one rule for a lost link (`LinkGaps`, `SetpointStream`)."""
+    return (now_wall_s - since_wall_s) * speedup >= LINK_LOST_S
+
+
 def stale_steer_after_s(speedup: float) -> float:
     """Wall seconds after which the newest snapshot is too old to steer on: LINK_LOST_S of the
     autopilot's time, at least STALE_STEER_MIN_WALL_S."""
@@ -60,7 +67,7 @@ class LinkGaps:
     def seen(self, received_wall_s: float, speedup: float) -> float | None:
         """The silence (autopilot seconds) this snapshot comes within LINK_RECOVERY_S after, or None."""
         last, self._last_wall_s = self._last_wall_s, received_wall_s
-        if last is not None and (received_wall_s - last) * speedup >= LINK_LOST_S:
+        if last is not None and link_silent(last, received_wall_s, speedup):
             self._gap_s, self._resumed_wall_s = (received_wall_s - last) * speedup, received_wall_s
         resumed = self._resumed_wall_s
         if resumed is not None and (received_wall_s - resumed) * speedup <= LINK_RECOVERY_S:
@@ -119,6 +126,10 @@ class Authority:
         self.flying = False
         """The companion flies the vehicle (armed, in the air, by its commands): a disarm now is
         someone else's doing (a ground station's force-disarm, a failsafe)."""
+        self.judged_wall_s = -math.inf
+        """When (time.monotonic()) the newest snapshot judged to leave the vehicle with the companion
+        arrived, outside a lost link's recovery (`LinkGaps`: LINK_RECOVERY_S after the link is back,
+        by when the autopilot's HEARTBEAT has told its mode after the gap)."""
 
     @property
     def released(self) -> bool:
@@ -133,14 +144,28 @@ class Authority:
         self.expected = frozenset(modes)
         self._settle_to = frozenset(settle_to) if settle_to is not None else None
 
+    def judged_after(self, wall_s: float) -> bool:
+        """Whether a snapshot that arrived after `wall_s` has been judged, outside a lost link's
+        recovery, to leave the vehicle with the companion (`SetpointStream` resumes only then)."""
+        return self.takeover is None and self.judged_wall_s > wall_s
+
     def observe(self, mode: FlightMode, armed: bool = True, in_air: bool = True, *,
-                after_link_gap_s: float | None = None) -> Takeover | None:
+                after_link_gap_s: float | None = None,
+                received_wall_s: float | None = None) -> Takeover | None:
         """Judge a flight mode seen in telemetry; returns the takeover the first time one happens.
 
         A vehicle disarmed on the ground is commanded by nobody: PX4 changes its mode by itself there
         (after disarming it returns to the last mode a user chose, UserModeIntention::onDisarm), and
         that is no takeover. A disarm while the companion flies is one. `after_link_gap_s`: the snapshot
-        came right after the link was silent that long (`LinkGaps`): a takeover then is the link's loss."""
+        came right after the link was silent that long (`LinkGaps`): a takeover then is the link's loss.
+        `received_wall_s`: when the snapshot arrived (`judged_wall_s`)."""
+        takeover = self._judge(mode, armed, in_air, after_link_gap_s)
+        if self.takeover is None and after_link_gap_s is None and received_wall_s is not None:
+            self.judged_wall_s = max(self.judged_wall_s, received_wall_s)
+        return takeover
+
+    def _judge(self, mode: FlightMode, armed: bool, in_air: bool,
+               after_link_gap_s: float | None) -> Takeover | None:
         if self.takeover is not None:
             return None
         if self.flying and not armed:

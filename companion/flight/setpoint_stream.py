@@ -5,6 +5,18 @@ task asks the steering for the setpoint of the newest telemetry at a steady rate
 PX4 leaves OFFBOARD when setpoints stop for COM_OF_LOSS_T (1 s of the autopilot's time), so the rate
 is set in autopilot time: 25 Hz of it, which is more on the wall clock when the mock runs faster than
 real time (capped, to spare the CPU).
+
+Nothing is sent on telemetry that is not fresh, nor after a silence of the link until the vehicle's
+mode after it has been judged: PX4's offboard-loss failsafe clears as soon as setpoints reach it again
+and puts the vehicle back in OFFBOARD (`src/modules/commander/failsafe/failsafe.cpp`
+`checkStateAndMode`: the mode fallback, cleared `WhenConditionClears`), so a setpoint sent on old
+telemetry, or the link's own re-send of the last one (`Vehicle.stop_setpoints`), would take the
+vehicle back from the failsafe for a companion about to let go. A silence is `safety.link_silent`:
+LINK_LOST_S of the autopilot's time since the newest snapshot arrived, or between two in a row (the
+rule `LinkGaps` judges by). After one, the stream waits until `Authority.judged_after` says a snapshot
+that arrived after it, past the link's recovery (LINK_RECOVERY_S, within which the autopilot's
+HEARTBEAT tells its mode), left the vehicle with the companion; if the mode was another (the
+failsafe's), the companion has let go by then and the stream sends nothing ever again.
 """
 
 from __future__ import annotations
@@ -16,7 +28,7 @@ import time
 from dataclasses import dataclass
 from typing import Protocol
 
-from companion.flight.safety import Authority
+from companion.flight.safety import Authority, link_silent
 from companion.vehicle.clock import AutopilotClock
 from companion.vehicle.interface import Setpoint, Telemetry, Vehicle, VehicleError
 
@@ -84,6 +96,12 @@ class SetpointStream:
         self._streaming_autopilot_s = 0.0
         self._run_began_s: float | None = None
         """Autopilot time of the first setpoint of the current unbroken run (None: not streaming)."""
+        self._silence_from: float | None = None
+        """When (wall) the newest snapshot before a silence of the link arrived, until the vehicle's mode
+        after it is judged (None: no silence to wait out)."""
+        self._seen_wall_s: float | None = None
+        """When the newest snapshot the stream looked at arrived."""
+        self._stopped_for_release = False
         self._task: asyncio.Task[None] | None = None
 
     def start(self) -> None:
@@ -107,7 +125,11 @@ class SetpointStream:
             period = self.period_s()
             telemetry = self.vehicle.latest()
             setpoint = None
-            if telemetry is not None and not self.authority.released:
+            if self.authority.released:
+                if not self._stopped_for_release:  # not one more setpoint, not even the link's re-send
+                    self._stopped_for_release = True
+                    self.vehicle.stop_setpoints()
+            elif telemetry is not None and self._may_send(telemetry):
                 setpoint = self.source.setpoint(telemetry)
             if setpoint is not None:
                 try:
@@ -139,6 +161,32 @@ class SetpointStream:
                 next_at = time.monotonic()
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
+
+    def _may_send(self, t: Telemetry) -> bool:
+        """False while the telemetry is not fresh, and after a silence of the link until the vehicle's
+        mode after it has been judged (see the module's docstring)."""
+        now, speedup = time.monotonic(), self.clock.speedup
+        seen, self._seen_wall_s = self._seen_wall_s, t.received_wall_s
+        if seen is not None and self._silence_from is None and link_silent(seen, t.received_wall_s, speedup):
+            # Back after a silence the stream did not see (it did not run): the same as one it saw.
+            self._silence_from = seen
+            self.vehicle.stop_setpoints()
+            log.warning("telemetry resumed after %.1f s of the autopilot's time: no setpoint until the "
+                        "vehicle's mode after the gap is known", (t.received_wall_s - seen) * speedup)
+        if link_silent(t.received_wall_s, now, speedup):
+            if self._silence_from is None:
+                self._silence_from = t.received_wall_s
+                self.vehicle.stop_setpoints()
+                log.warning("no telemetry for %.1f s of the autopilot's time: setpoints stopped (the "
+                            "autopilot's offboard-loss failsafe may take the vehicle)",
+                            (now - t.received_wall_s) * speedup)
+            return False
+        if self._silence_from is not None:
+            if not self.authority.judged_after(self._silence_from):
+                return False
+            log.info("the vehicle's mode after the gap is the companion's: setpoints again")
+            self._silence_from = None
+        return True
 
     def streaming_for_s(self) -> float:
         """Autopilot seconds the stream has been sending without a pause (0 when it is not)."""

@@ -160,6 +160,12 @@ class Vehicle(Protocol):
         """Send one position setpoint (LOCAL_NED frame)."""
         ...
 
+    def stop_setpoints(self) -> None:
+        """Send no setpoint from now on, the link's own re-sends of the last one included (MAVSDK's
+        offboard plugin re-sends it at 20 Hz), without a mode command; the next `set_velocity_ned` or
+        `set_position_ned` sends again."""
+        ...
+
     async def home(self, timeout_s: float = 15.0) -> Home:
         """The autopilot's home (HOME_POSITION), on earth and in its local frame."""
         ...

@@ -92,13 +92,16 @@ class MavsdkVehicle:
         self._feed = TelemetryFeed()  # the raw pieces, folded into snapshots handed on
         self.clock = AutopilotClock()  # stamps what comes without a time of its own (BATTERY_STATUS)
         self._blocking_calls: list[threading.Thread] = []  # see _in_daemon_thread
+        self._system: Any = None
+        self._offboard: OffboardAsync | None = None
+        """MAVSDK's offboard plugin, while it may send (it re-sends the last setpoint at 20 Hz)."""
 
     # -- link ------------------------------------------------------------------------------------
     async def connect(self, url: str, timeout_s: float = 20.0) -> None:
         route_mavsdk_logs()
         self._mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER))
         await self._mavsdk.add_any_connection(url)
-        system = await self._pinned_autopilot(url, timeout_s)
+        system = self._system = await self._pinned_autopilot(url, timeout_s)
         self._telemetry = TelemetryAsync(system)
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
@@ -281,14 +284,14 @@ class MavsdkVehicle:
     async def start_offboard(self, first: Setpoint) -> None:
         # PX4 (and MAVSDK) refuse OFFBOARD unless a setpoint is already streaming.
         await self.set_velocity_ned(first)
-        await self._answered("offboard start", self._offboard._plugin.start_async)
+        await self._answered("offboard start", self._offboard_plugin().start_async)
 
     async def set_velocity_ned(self, setpoint: Setpoint) -> None:
         # The binding's call only queues a MAVLink message (no wait for an answer), so it is made here,
         # on the loop, rather than through the asyncio wrapper's executor: a thread hop per setpoint
         # costs CPU at 25-250 Hz and lets a busy pool delay the stream.
         try:
-            self._offboard._plugin.set_velocity_ned(VelocityNedYaw(
+            self._offboard_plugin().set_velocity_ned(VelocityNedYaw(
                 setpoint.north_mps, setpoint.east_mps, setpoint.down_mps, setpoint.yaw_deg))
         except Exception as exc:
             raise VehicleError(f"velocity setpoint failed: {exc}") from exc
@@ -297,9 +300,26 @@ class MavsdkVehicle:
         # Queued only, as a velocity setpoint is: made on the loop.
         north_m, east_m = self._feed.frame.to_local(north_m, east_m)
         try:
-            self._offboard._plugin.set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg))
+            self._offboard_plugin().set_position_ned(PositionNedYaw(north_m, east_m, down_m, yaw_deg))
         except Exception as exc:
             raise VehicleError(f"position setpoint failed: {exc}") from exc
+
+    def _offboard_plugin(self) -> Any:
+        """The offboard plugin (a new one after `stop_setpoints`)."""
+        if self._offboard is None:
+            if self._system is None:
+                raise VehicleError("not connected")
+            self._offboard = OffboardAsync(self._system)
+            self._plugins.append(self._offboard)
+        return self._offboard._plugin
+
+    def stop_setpoints(self) -> None:
+        # The plugin has no way to stop re-sending but `stop`, which commands HOLD; destroyed, it stops
+        # (OffboardImpl::deinit: stop_sending_setpoints) and commands nothing.
+        offboard, self._offboard = self._offboard, None
+        if offboard is not None:
+            self._plugins.remove(offboard)
+            offboard.destroy()
 
     # -- telemetry ------------------------------------------------------------------------------------
     def telemetry(self) -> AsyncIterator[Telemetry]:

@@ -380,6 +380,9 @@ class PymavlinkVehicle:
         north_m, east_m = self._feed.frame.to_local(north_m, east_m)
         self._stream(self._target(_POSITION_MASK, (north_m, east_m, down_m), (0.0, 0.0, 0.0), yaw_deg))
 
+    def stop_setpoints(self) -> None:
+        self._setpoint = None  # nothing left to re-send
+
     async def _resend_setpoints(self) -> None:
         while True:
             await asyncio.sleep(RESEND_S)
