@@ -316,6 +316,8 @@ class Autopilot:
         details: dict[str, Any] = dict(fault.args)
         if kind == "link_drop":
             f.link_down_until = now + fault.arg("duration_s")
+            # Nothing gets through while it lasts: the count a test compares with after the link is back.
+            details["setpoints_received"] = self.controller.setpoints_received
         elif kind == "gps_glitch":
             f.gps_offset = (fault.arg("north_m"), fault.arg("east_m"))
             f.gps_until = now + fault.arg("duration_s")

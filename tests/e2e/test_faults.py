@@ -137,6 +137,47 @@ def test_a_link_drop_flying_to_the_station_is_a_lost_link_not_a_takeover(
     assert summary["packets_stored"] == published["packets_published"]
     assert stored_rows(companion.store) == published["packets_published"]
 
+def test_a_link_drop_that_trips_the_failsafe_is_not_undone_by_the_companions_setpoints(
+    mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
+    tiny_policy: Path,
+) -> None:
+    """PX4's offboard-loss failsafe clears on the first setpoints that reach it again and puts the
+    vehicle back in OFFBOARD (the mock does the same, docs/sitl_mock.md). The link drops for longer
+    than COM_OF_LOSS_T while the companion flies the route: the failsafe takes the vehicle (POSCTL), and
+    once the link is back not one setpoint of the companion's reaches the vehicle (neither from stale
+    telemetry nor MAVSDK's re-send of the last one): it stays in POSCTL, and the flight ends on the
+    lost link."""
+    port = free_port()
+    companion = companion_factory(port, tiny_policy)
+    # PX4's own 1 s COM_OF_LOSS_T (world time): the 2 s drop trips the failsafe. Real time, so that a
+    # slot leaves a loaded machine a second to send the request in.
+    mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
+                                  speedup=ROUTE_FAULT_SPEEDUP, seed=17, extra=["--param", "COM_OF_LOSS_T=1"])
+    wait_until(lambda: len(companion.route_slots()) >= 1, timeout=30, what="a slot on the route")
+    # Half a slot after the first slot on the route, in the mock's world time: the companion flies the
+    # route in OFFBOARD then (tiny's battery affords three or four slots there), and the drop ends
+    # before it would give up on a silence (STALE_SLOTS_TO_GIVE_UP slots).
+    slot_s = load("tiny").uav.slot_s
+    drop_at, drop_s = (companion.route_slots()[0]["slot"] + 0.5) * slot_s, 2.0
+    assert mock.control({"fault": "link_drop", "at": drop_at, "duration_s": drop_s})["ok"]
+    assert companion.wait(timeout=60) == 3, companion.stderr()[-3000:]
+    assert companion.summary()["outcome"] == "telemetry_lost"
+    drop = next(e for e in mock.events("fault") if e["fault"] == "link_drop")
+    back_t = drop["t"] + drop_s
+    lost = mock.events("offboard_lost")
+    assert len(lost) == 1 and lost[0]["action"] == "position", lost
+    assert drop["t"] < lost[0]["t"] < back_t  # tripped by the drop, in OFFBOARD
+    # Long enough after the link is back for setpoints to have come, and for the failsafe to trip
+    # again had they taken the vehicle back (COM_OF_LOSS_T after the last).
+    wait_until(lambda: mock.status()["t"] > back_t + 3.0, timeout=30, what="3 s of world time after the drop")
+    modes = [(e["to"], e["source"]) for e in mock.events("mode") if e["t"] >= lost[0]["t"]]
+    assert modes == [("POSCTL", "failsafe")], modes  # never back in OFFBOARD
+    status = mock.status()
+    assert status["mode"] == "POSCTL" and status["armed"]
+    assert status["setpoints_received"] == drop["setpoints_received"]  # none after the drop
+    assert "the link was lost for" in companion.stderr()  # a lost link, not a pilot's takeover
+
+
 def stored_rows(store: Path, *, forwarded: bool = False) -> int:
     from companion.iot.packet_store import PacketStore
 
