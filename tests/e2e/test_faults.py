@@ -154,12 +154,13 @@ def test_a_link_drop_that_trips_the_failsafe_is_not_undone_by_the_companions_set
     mock = mock_autopilot_factory(connect=f"udpout://127.0.0.1:{port}", scenario="tiny",
                                   speedup=ROUTE_FAULT_SPEEDUP, seed=17, extra=["--param", "COM_OF_LOSS_T=1"])
     wait_until(lambda: len(companion.route_slots()) >= 1, timeout=30, what="a slot on the route")
-    # Half a slot after the first slot on the route, in the mock's world time: the companion flies the
-    # route in OFFBOARD then (tiny's battery affords three or four slots there), and the drop ends
-    # before it would give up on a silence (STALE_SLOTS_TO_GIVE_UP slots).
+    # Half a slot after the first slot on the route, in the mock's world time, and (judged by the mock)
+    # while it flies the route in OFFBOARD: tiny's battery affords three or four slots there, and the
+    # drop ends before the companion would give up on a silence (STALE_SLOTS_TO_GIVE_UP slots).
     slot_s = load("tiny").uav.slot_s
     drop_at, drop_s = (companion.route_slots()[0]["slot"] + 0.5) * slot_s, 2.0
-    assert mock.control({"fault": "link_drop", "at": drop_at, "duration_s": drop_s})["ok"]
+    assert mock.control({"fault": "link_drop", "at": drop_at, "when": "offboard_over_route",
+                         "duration_s": drop_s})["ok"]
     assert companion.wait(timeout=60) == 3, companion.stderr()[-3000:]
     assert companion.summary()["outcome"] == "telemetry_lost"
     drop = next(e for e in mock.events("fault") if e["fault"] == "link_drop")
