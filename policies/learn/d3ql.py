@@ -57,15 +57,17 @@ Choices beyond the paper, stated here so a reader can check them:
 - **The learning is written out flat** (`FlatLearner`): the online network's parameters are views
   of one flat tensor, and a gradient step is a hand-written forward and backward pass into one
   flat gradient, the norm clip and one fused Adam call; the same algorithm as the modules with
-  autograd to float rounding (tested), in fewer operations. Denormal floats are flushed to zero
-  while training (`flushed_denormals`): Adam's second moments fall into that range and slowed
-  every step.
+  autograd to float rounding (tested), in fewer operations. An iteration's gradient steps are one
+  TorchScript call (`scripted_gradient_steps`: the same kernels in the same order, bit for bit,
+  without Python's dispatch per operation). Denormal floats are flushed to zero while training
+  (`flushed_denormals`): Adam's second moments fall into that range and slowed every step.
 """
 
 from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -75,6 +77,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 from torch import nn
+from torch.jit._fuser import optimized_execution  # torch.jit's, not re-exported for mypy
 from torch.nn import functional
 
 from policies.learn.d3ql_config import D3QLConfig, Objective
@@ -358,6 +361,7 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
     online = DuelingQNetwork(A, cfg.hidden)
     learner = FlatLearner(online, cfg)
     buffer = ReplayBuffer(cfg.buffer_size, rng)
+    layers = online.layers()  # views of the learner's flat parameters
 
     iterations = max(1, math.ceil(steps / n))
     decay_iterations = max(1, int(cfg.exploration_fraction * iterations))
@@ -383,6 +387,7 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
     restart_due = np.zeros(n, dtype=bool)
 
     checkpoints: list[Progress] = []
+    scripted_gradient_steps()  # compiled once per process, before the clock starts
     started = time.perf_counter()
     L = scenario.L
     for it in range(iterations):
@@ -411,8 +416,8 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
                 sim.reset(restart)
                 restart_due &= ~restart
                 inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
-            with torch.no_grad():
-                greedy = online(torch.from_numpy(inputs)).argmax(dim=1).numpy()
+            with torch.no_grad():  # the module's forward op for op, without its call overhead
+                greedy = functional_q(layers, torch.from_numpy(inputs))[0].argmax(dim=1).numpy()
             explore = rng.random(len(greedy)) < epsilon
             chosen = np.where(explore, rng.integers(0, A, size=len(greedy)), greedy)
             actions[deciding] = chosen
@@ -500,6 +505,7 @@ class FlatLearner:
         self.online_layers = self._layers(self.flat)
         self.target_layers = self._layers(self.target)
         self.grad_layers = self._layers(self.grad)
+        self._adam = [[self.flat], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.step]]
         # Q = (V, A) · M: M's first row is ones (V), the rest I − 1/A (A − mean(A)); kept as Mᵀ.
         a = self.n_actions
         self._dueling_t = torch.cat([torch.ones(a, 1), torch.eye(a) - 1.0 / a], dim=1)
@@ -508,72 +514,116 @@ class FlatLearner:
         o = self._offsets
         return [flat[o[i]:o[i + 1]].view(shape) for i, shape in enumerate(self._shapes)]
 
-    def _layers(self, flat: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def _layers(self, flat: torch.Tensor) -> list[torch.Tensor]:
         """(w1, b1, w2, b2, head weight, head bias): the heads' rows are the value's, then A advantages."""
         w1, b1, w2, b2, wv, _, _, _ = self._split(flat)
         o = self._offsets
         head_w = flat[o[4]:o[6]].view(1 + self.n_actions, wv.shape[1])
-        return w1, b1, w2, b2, head_w, flat[o[6]:o[8]]
+        return [w1, b1, w2, b2, head_w, flat[o[6]:o[8]]]
 
     def update_target(self) -> None:
         self.target.copy_(self.flat)
 
-    def _q_head(self, layers: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, torch.Tensor]:
-        """The dueling combination `Q = V + A − mean(A)` folded into the merged head: Q's own
-        weights `Mᵀ·W` and bias `b·M`, with `Q = (V, A) · M` (one row of ones, then I − 1/A)."""
-        head_w, head_b = layers[4], layers[5]
-        return self._dueling_t.mm(head_w), self._dueling_t.mv(head_b)
-
-    @staticmethod
-    def forward(layers: tuple[torch.Tensor, ...], q_w: torch.Tensor, q_b: torch.Tensor,
-                x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Q of the dueling network through its folded head, and the two hidden activations."""
-        w1, b1, w2, b2 = layers[:4]
-        h1 = torch.relu(functional.linear(x, w1, b1))
-        h2 = torch.relu(functional.linear(h1, w2, b2))
-        return functional.linear(h2, q_w, q_b), h1, h2
-
     @torch.no_grad()
     def learn(self, buffer: ReplayBuffer, updates: int, center: float, swap_discount: float | None,
               gamma: float, learning_rate: float) -> None:
-        """`updates` gradient steps, each on the squared TD error of its own uniform mini-batch."""
-        b, A = self.cfg.batch_size, self.n_actions
+        """`updates` gradient steps, each on the squared TD error of its own uniform mini-batch.
+
+        The arithmetic is `_gradient_steps`, run as TorchScript (`scripted_gradient_steps`)."""
+        b = self.cfg.batch_size
         s, a, r, discount, span, s_next = buffer.sample(updates * b, swap_discount, gamma)
-        target_next = self.forward(self.target_layers, *self._q_head(self.target_layers), s_next)[0]
-        targets = target_next.view(updates, b, A).unbind(0)
-        bases = (r - center * span).view(updates, b).unbind(0)
-        discounts = discount.view(updates, b).unbind(0)
-        inputs = torch.cat([s.view(updates, b, 3), s_next.view(updates, b, 3)], dim=1).unbind(0)
-        indices = a.view(updates, b, 1).unbind(0)
-        # d mean((y − Q(s, a))²) / d Q(s, a) = −2·td / B, at the batch's own speed levels.
-        slopes = torch.zeros((updates, b, A)).scatter_(2, a.view(updates, b, 1), -2.0 / b).unbind(0)
-        w2 = self.online_layers[2]
-        g_w1, g_b1, g_w2, g_b2, g_head_w, g_head_b = self.grad_layers
-        clip = self.cfg.grad_clip
-        for x, base, discount_u, target_u, index, slope in zip(inputs, bases, discounts, targets, indices,
-                                                                slopes, strict=True):
-            q_w, q_b = self._q_head(self.online_layers)
-            q, h1, h2 = self.forward(self.online_layers, q_w, q_b, x)
-            s_u, q_s, h1, h2 = x[:b], q[:b], h1[:b], h2[:b]
-            y = base + discount_u * target_u.gather(1, q[b:].argmax(dim=1, keepdim=True)).squeeze(1)
-            g_q = slope * (y - q_s.gather(1, index).squeeze(1)).unsqueeze(1)
-            g_head = g_q.mm(self._dueling_t)
-            g_h2 = torch.ops.aten.threshold_backward(g_q.mm(q_w), h2, 0)
-            g_h1 = torch.ops.aten.threshold_backward(g_h2.mm(w2), h1, 0)
-            torch.mm(g_h1.t(), s_u, out=g_w1)
-            torch.sum(g_h1, dim=0, out=g_b1)
-            torch.mm(g_h2.t(), h1, out=g_w2)
-            torch.sum(g_h2, dim=0, out=g_b2)
-            torch.mm(g_head.t(), h2, out=g_head_w)
-            torch.sum(g_head, dim=0, out=g_head_b)
-            # The clip of `clip_grad_norm_` (× min(1, clip / (‖g‖ + 10⁻⁶))), as Adam's divisor.
-            scale = None
-            if clip > 0:
-                scale = torch.linalg.vector_norm(self.grad).add_(1e-6).div_(clip).clamp_(min=1.0)
-            self.step.add_(1)
-            torch._fused_adam_([self.flat], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.step],
-                               lr=learning_rate, beta1=0.9, beta2=0.999, weight_decay=0.0, eps=1e-8,
-                               amsgrad=False, maximize=False, grad_scale=scale)
+        scripted_gradient_steps()(
+            self.online_layers, self.target_layers, self.grad_layers, self._dueling_t, self._adam,
+            s, a, r, discount, span, s_next, updates, b, center, self.cfg.grad_clip, learning_rate)
+
+
+def _gradient_steps(online: list[torch.Tensor], target: list[torch.Tensor], grads: list[torch.Tensor],
+                    dueling_t: torch.Tensor, adam: list[list[torch.Tensor]], s: torch.Tensor,
+                    a: torch.Tensor, r: torch.Tensor, discount: torch.Tensor, span: torch.Tensor,
+                    s_next: torch.Tensor, updates: int, b: int, center: float, clip: float,
+                    learning_rate: float) -> None:
+    """`FlatLearner.learn`'s `updates` gradient steps on the sampled `updates · b` transitions.
+
+    `online`, `target`, `grads`: `FlatLearner._layers` of the flat parameters, the target's copy
+    and the flat gradient; `adam`: `[[flat], [grad], [exp_avg], [exp_avg_sq], [], [step]]`, the
+    fused Adam call's lists (passed in, so that TorchScript sees whose tensors the call mutates:
+    on lists built inside it dropped the call as dead code). Written in the subset of Python that
+    TorchScript compiles (indexing, no tuple unpacking of lists), op for op the loop it replaced.
+    """
+    A = dueling_t.shape[0]
+    w1, b1, w2, b2, head_w, head_b = online[0], online[1], online[2], online[3], online[4], online[5]
+    g_w1, g_b1, g_w2, g_b2, g_head_w, g_head_b = grads[0], grads[1], grads[2], grads[3], grads[4], grads[5]
+    # The target network's values of all the mini-batches' next states, in one pass.
+    t_w = dueling_t.mm(target[4])
+    t_b = dueling_t.mv(target[5])
+    t_h1 = torch.relu(functional.linear(s_next, target[0], target[1]))
+    t_h2 = torch.relu(functional.linear(t_h1, target[2], target[3]))
+    targets = functional.linear(t_h2, t_w, t_b).view(updates, b, A).unbind(0)
+    bases = (r - center * span).view(updates, b).unbind(0)
+    discounts = discount.view(updates, b).unbind(0)
+    inputs = torch.cat([s.view(updates, b, 3), s_next.view(updates, b, 3)], dim=1).unbind(0)
+    indices = a.view(updates, b, 1).unbind(0)
+    # d mean((y − Q(s, a))²) / d Q(s, a) = −2·td / B, at the batch's own speed levels.
+    slopes = torch.zeros((updates, b, A)).scatter_(2, a.view(updates, b, 1), -2.0 / b).unbind(0)
+    for u in range(updates):
+        x = inputs[u]
+        q_w = dueling_t.mm(head_w)
+        q_b = dueling_t.mv(head_b)
+        h1 = torch.relu(functional.linear(x, w1, b1))
+        h2 = torch.relu(functional.linear(h1, w2, b2))
+        q = functional.linear(h2, q_w, q_b)
+        s_u, q_s, h1, h2 = x[:b], q[:b], h1[:b], h2[:b]
+        y = bases[u] + discounts[u] * targets[u].gather(1, q[b:].argmax(dim=1, keepdim=True)).squeeze(1)
+        g_q = slopes[u] * (y - q_s.gather(1, indices[u]).squeeze(1)).unsqueeze(1)
+        g_head = g_q.mm(dueling_t)
+        g_h2 = torch.ops.aten.threshold_backward(g_q.mm(q_w), h2, 0)
+        g_h1 = torch.ops.aten.threshold_backward(g_h2.mm(w2), h1, 0)
+        torch.mm(g_h1.t(), s_u, out=g_w1)
+        torch.sum(g_h1, dim=0, out=g_b1)
+        torch.mm(g_h2.t(), h1, out=g_w2)
+        torch.sum(g_h2, dim=0, out=g_b2)
+        torch.mm(g_head.t(), h2, out=g_head_w)
+        torch.sum(g_head, dim=0, out=g_head_b)
+        # The clip of `clip_grad_norm_` (× min(1, clip / (‖g‖ + 10⁻⁶))), as Adam's divisor.
+        scale: torch.Tensor | None = None
+        if clip > 0:
+            scale = torch.linalg.vector_norm(adam[1][0]).add_(1e-6).div_(clip).clamp_(min=1.0)
+        adam[5][0].add_(1)
+        torch.ops.aten._fused_adam_(adam[0], adam[1], adam[2], adam[3], adam[4], adam[5],
+                                    lr=learning_rate, beta1=0.9, beta2=0.999, weight_decay=0.0,
+                                    eps=1e-8, amsgrad=False, maximize=False, grad_scale=scale)
+
+
+_SCRIPTED: dict[str, Any] = {}
+
+
+def scripted_gradient_steps() -> Callable[..., None]:
+    """`_gradient_steps` compiled by TorchScript once per process, and run with the graph
+    executor's optimisations off (`optimized_execution(False)`).
+
+    TorchScript calls the very ATen kernels the Python code calls, in the same order on the same
+    shapes, so the weights come out bit for bit (tested: `tests/policies/test_d3ql_identity.py`,
+    scripted and not); what it saves is Python's dispatch of some forty small operations per
+    gradient step, most of the step's cost beside its matrix products. With the optimisations
+    off no pass rewrites the graph on the fly (fusing, batching matrix products). torch 2.13
+    deprecates `torch.jit.script` (its warning is silenced here; `torch.compile` generates its own
+    kernels and would not be bit for bit); where it cannot compile, the same function runs in Python.
+    """
+    steps = _SCRIPTED.get("steps")
+    if steps is None:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                scripted = torch.jit.script(_gradient_steps)
+        except (RuntimeError, OSError, AttributeError):  # no TorchScript, or no source to compile
+            steps = _gradient_steps
+        else:
+            def steps(*args: Any) -> None:
+                with optimized_execution(False):
+                    scripted(*args)
+
+        _SCRIPTED["steps"] = steps
+    return steps
 
 
 def network_from_weights(weights: dict[str, NDArray[Any]], n_actions: int) -> DuelingQNetwork:
