@@ -58,7 +58,7 @@ Choices beyond the paper, stated here so a reader can check them:
   of one flat tensor, and a gradient step is a hand-written forward and backward pass into one
   flat gradient, the norm clip and one fused Adam call; the same algorithm as the modules with
   autograd to float rounding (tested), in fewer operations. An iteration's gradient steps are one
-  TorchScript call (`scripted_gradient_steps`: the same kernels in the same order, bit for bit,
+  TorchScript call (`scripted`: the same kernels in the same order, bit for bit,
   without Python's dispatch per operation). Denormal floats are flushed to zero while training
   (`flushed_denormals`): Adam's second moments fall into that range and slowed every step.
 """
@@ -361,7 +361,7 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
     online = DuelingQNetwork(A, cfg.hidden)
     learner = FlatLearner(online, cfg)
     buffer = ReplayBuffer(cfg.buffer_size, rng)
-    layers = online.layers()  # views of the learner's flat parameters
+    layers = [p.detach() for p in online.layers()]  # views of the learner's flat parameters
 
     iterations = max(1, math.ceil(steps / n))
     decay_iterations = max(1, int(cfg.exploration_fraction * iterations))
@@ -387,7 +387,7 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
     restart_due = np.zeros(n, dtype=bool)
 
     checkpoints: list[Progress] = []
-    scripted_gradient_steps()  # compiled once per process, before the clock starts
+    scripted(_gradient_steps)  # compiled once per process, before the clock starts
     started = time.perf_counter()
     L = scenario.L
     for it in range(iterations):
@@ -417,7 +417,7 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
                 restart_due &= ~restart
                 inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
             with torch.no_grad():  # the module's forward op for op, without its call overhead
-                greedy = functional_q(layers, torch.from_numpy(inputs))[0].argmax(dim=1).numpy()
+                greedy = _greedy_levels(layers, torch.from_numpy(inputs)).numpy()
             explore = rng.random(len(greedy)) < epsilon
             chosen = np.where(explore, rng.integers(0, A, size=len(greedy)), greedy)
             actions[deciding] = chosen
@@ -529,10 +529,10 @@ class FlatLearner:
               gamma: float, learning_rate: float) -> None:
         """`updates` gradient steps, each on the squared TD error of its own uniform mini-batch.
 
-        The arithmetic is `_gradient_steps`, run as TorchScript (`scripted_gradient_steps`)."""
+        The arithmetic is `_gradient_steps`, run as TorchScript (`scripted`)."""
         b = self.cfg.batch_size
         s, a, r, discount, span, s_next = buffer.sample(updates * b, swap_discount, gamma)
-        scripted_gradient_steps()(
+        scripted(_gradient_steps)(
             self.online_layers, self.target_layers, self.grad_layers, self._dueling_t, self._adam,
             s, a, r, discount, span, s_next, updates, b, center, self.cfg.grad_clip, learning_rate)
 
@@ -594,36 +594,48 @@ def _gradient_steps(online: list[torch.Tensor], target: list[torch.Tensor], grad
                                     eps=1e-8, amsgrad=False, maximize=False, grad_scale=scale)
 
 
-_SCRIPTED: dict[str, Any] = {}
+def _greedy_levels(layers: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """The greedy speed level of each input: `DuelingQNetwork.forward` op for op (`layers` in the
+    order of `DuelingQNetwork.layers`), then the argmax. Called by Python, without the modules'
+    call overhead; TorchScript gains nothing here: after the learning steps this 16-row forward
+    is slowed by a cold cache (29 µs alone, 85 after `learn`), not by dispatch."""
+    h1 = torch.relu(functional.linear(x, layers[0], layers[1]))
+    h2 = torch.relu(functional.linear(h1, layers[2], layers[3]))
+    value = functional.linear(h2, layers[4], layers[5])
+    advantage = functional.linear(h2, layers[6], layers[7])
+    return (value + advantage - advantage.mean(dim=1, keepdim=True)).argmax(dim=1)
 
 
-def scripted_gradient_steps() -> Callable[..., None]:
-    """`_gradient_steps` compiled by TorchScript once per process, and run with the graph
-    executor's optimisations off (`optimized_execution(False)`).
+_SCRIPTED: dict[str, Callable[..., Any]] = {}
+
+
+def scripted(function: Callable[..., Any]) -> Callable[..., Any]:
+    """`function` compiled by TorchScript once per process, and run with the graph executor's
+    optimisations off (`optimized_execution(False)`).
 
     TorchScript calls the very ATen kernels the Python code calls, in the same order on the same
     shapes, so the weights come out bit for bit (tested: `tests/policies/test_d3ql_identity.py`,
-    scripted and not); what it saves is Python's dispatch of some forty small operations per
-    gradient step, most of the step's cost beside its matrix products. With the optimisations
-    off no pass rewrites the graph on the fly (fusing, batching matrix products). torch 2.13
-    deprecates `torch.jit.script` (its warning is silenced here; `torch.compile` generates its own
-    kernels and would not be bit for bit); where it cannot compile, the same function runs in Python.
+    scripted and not); what it saves is Python's dispatch of each small operation, most of a
+    gradient step's cost beside its matrix products. With the optimisations off no pass rewrites
+    the graph on the fly (fusing, batching matrix products). torch 2.13 deprecates
+    `torch.jit.script` (its warning is silenced here; `torch.compile` generates its own kernels
+    and would not be bit for bit); where it cannot compile, the function runs in Python.
     """
-    steps = _SCRIPTED.get("steps")
-    if steps is None:
+    compiled = _SCRIPTED.get(function.__name__)
+    if compiled is None:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", DeprecationWarning)
-                scripted = torch.jit.script(_gradient_steps)
+                script = torch.jit.script(function)
         except (RuntimeError, OSError, AttributeError):  # no TorchScript, or no source to compile
-            steps = _gradient_steps
+            compiled = function
         else:
-            def steps(*args: Any) -> None:
+            def compiled(*args: Any) -> Any:
                 with optimized_execution(False):
-                    scripted(*args)
+                    return script(*args)
 
-        _SCRIPTED["steps"] = steps
-    return steps
+        _SCRIPTED[function.__name__] = compiled
+    return compiled
 
 
 def network_from_weights(weights: dict[str, NDArray[Any]], n_actions: int) -> DuelingQNetwork:

@@ -55,6 +55,7 @@ def test_training_is_bit_for_bit_the_pinned_one(objective, world):
 
 @pytest.mark.parametrize(("objective", "world"), [("average", FLIGHT)], ids=lambda v: str(v))
 def test_the_gradient_steps_run_by_python_train_the_same(objective, world, monkeypatch):
-    """The fallback where TorchScript cannot compile: `_gradient_steps` run eagerly, same digest."""
-    monkeypatch.setattr(d3ql, "scripted_gradient_steps", lambda: d3ql._gradient_steps)
+    """The fallback where TorchScript cannot compile: `_gradient_steps` and `_greedy_levels` run by
+    Python, the same digest."""
+    monkeypatch.setattr(d3ql, "scripted", lambda function: function)
     assert training_digest(objective, world) == PINNED[(objective, world)]
