@@ -224,7 +224,9 @@ class ReplayBuffer:
             next_inputs: NDArray[np.float32], unswapped: FloatArray | None = None) -> None:
         """`unswapped`: `γ^k` of each transition's `k` slots outside the swap (default: `discounts`)."""
         k = len(actions)
-        idx = (self._next + np.arange(k)) % self.capacity
+        idx: slice | IntArray = slice(self._next, self._next + k)  # the same rows as the ring's indices
+        if self._next + k > self.capacity:
+            idx = (self._next + np.arange(k)) % self.capacity
         self.inputs[idx] = inputs
         self.actions[idx] = actions
         self.rewards[idx] = rewards
@@ -386,16 +388,21 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
     phase = (np.arange(n) * restart_every) // n if restart_every > 0 else np.zeros(n, dtype=np.int64)
     restart_due = np.zeros(n, dtype=bool)
 
+    # The network's input of every (g, e), looked up instead of computed each slot (the same numbers).
+    g_grid, e_grid = np.meshgrid(np.arange(scenario.G), np.arange(scenario.E + 1), indexing="ij")
+    g_all, L = g_grid.ravel(), scenario.L
+    state_inputs = normalised_inputs(scenario, g_all // L, g_all % L, e_grid.ravel()).reshape(
+        scenario.G, scenario.E + 1, 3)
+
     checkpoints: list[Progress] = []
     scripted(_gradient_steps)  # compiled once per process, before the clock starts
     started = time.perf_counter()
-    L = scenario.L
     for it in range(iterations):
         epsilon = cfg.epsilon_start + (cfg.epsilon_end - cfg.epsilon_start) * min(1.0, it / decay_iterations)
         deciding = sim.deciding()
         actions = np.zeros(n, dtype=np.int64)
         if deciding.any():
-            inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
+            inputs = state_inputs[sim.g[deciding], sim.e[deciding]]
             close = pending[deciding]
             if close.any():
                 closed_reward = pending_reward[deciding][close] * reward_scale
@@ -415,7 +422,7 @@ def _train(scenario: Scenario, steps: int, seed: int, config: D3QLConfig | None,
             if restart.any():
                 sim.reset(restart)
                 restart_due &= ~restart
-                inputs = normalised_inputs(scenario, sim.g // L, sim.g % L, sim.e)[deciding]
+                inputs = state_inputs[sim.g[deciding], sim.e[deciding]]
             with torch.no_grad():  # the module's forward op for op, without its call overhead
                 greedy = _greedy_levels(layers, torch.from_numpy(inputs)).numpy()
             explore = rng.random(len(greedy)) < epsilon
