@@ -102,7 +102,13 @@ def test_a_link_drop_flying_to_the_station_is_a_lost_link_not_a_takeover(
                                       extra=["--param", "COM_OF_LOSS_T=1"])
         wait_until(lambda: any(r["kind"] == "depleted" for r in companion.slots()), timeout=60,
                    what="the companion leaving the route for the station")
-        assert mock.control({"fault": "link_drop", "duration_s": drop_s})["ok"]
+        drop = mock.control({"fault": "link_drop", "duration_s": drop_s})
+        assert drop["ok"]
+        # The failsafe's POSCTL may hover within radio range of the route, where the nodes go on
+        # sending after the companion has ended: they stop a second of world time into the drop, a
+        # second at least before the companion can end (the link back at 2 s, or three slots
+        # without telemetry), so that every packet published is one it was there to store.
+        assert mock.control({"fault": "iot_stop", "at": drop["t"] + 1.0})["ok"]
         assert companion.wait(timeout=30) == 3, companion.stderr()[-3000:]
         summary = companion.summary()
         assert summary["outcome"] == "telemetry_lost"
