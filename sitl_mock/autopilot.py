@@ -527,7 +527,8 @@ class Autopilot:
                 "down": round(m.down, 3), "speed_mps": round(m.ground_speed, 3),
                 "battery": round(self.battery.fraction, 6),
                 "energy_units": energy_units(self.scenario, self.battery.fraction),
-                "setpoints_received": c.setpoints_received, **self.summary()}
+                "setpoints_received": c.setpoints_received,
+                "offboard_over_route": self.holds("offboard_over_route"), **self.summary()}
 
     def summary(self) -> dict[str, Any]:
         return {"slots": self.slot + 1, "slots_over_route": self.slots_over_route,

@@ -15,10 +15,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from policies.world.route import RouteGeometry
-from policies.world.scenario import load
-from sitl_mock.faults import ROUTE_ALTITUDE_TOLERANCE_M
-
 
 class MockAutopilot:
     """One `sitl_mock` process; `truth()` reads its ground-truth log, `control()` talks to it."""
@@ -87,17 +83,8 @@ class MockAutopilot:
     def flying_offboard_over_route(self) -> bool:
         """The true vehicle flies OFFBOARD, armed, at the route's altitude and over the route (within
         the mock's `over_route_m`), now: a companion flying its slots, not landing, charging or taking
-        off. A fault whose effect needs the companion in control (a link drop tripping the offboard
-        failsafe, a takeover, a glitch seen in a slot) is injected only then."""
-        status = self.status()
-        if status["mode"] != "OFFBOARD" or not status["armed"] or status["landed_state"] != "IN_AIR":
-            return False
-        scenario = load(self.scenario)
-        over_route_m = float(self.truth("start")[0]["over_route_m"])
-        cross_m = RouteGeometry.of(scenario).project(status["north"], status["east"]).cross_m
-        height_m = -float(status["down"])
-        return (cross_m <= over_route_m
-                and abs(height_m - scenario.flight.altitude_m) <= ROUTE_ALTITUDE_TOLERANCE_M)
+        off. The mock judges it (`Autopilot.holds`, the condition a fault's `"when"` waits for)."""
+        return bool(self.status()["offboard_over_route"])
 
     def truth(self, kind: str | None = None) -> list[dict[str, Any]]:
         """Records of the ground-truth log so far (complete lines only), of one kind if given."""
