@@ -154,18 +154,23 @@ async def wait_for(condition: object, what: str, timeout_s: float = 10.0) -> Non
         await asyncio.sleep(0.005)
 
 
-async def test_stale_telemetry_sends_nothing_and_after_the_gap_nothing_until_the_mode_is_judged() -> None:
-    """A lost link: not one setpoint on the old telemetry (nor the link's re-send of the last one), and
-    once telemetry is back, none before a snapshot past the link's recovery is judged the companion's:
-    the first ones after a gap may still show the mode from before it (PX4 tells its mode at 1 Hz)."""
+def streaming_in_offboard(speedup: float) -> tuple[RecordingVehicle, Authority, SetpointStream]:
+    """A stream started on a recording vehicle the companion flies in OFFBOARD, at `speedup`."""
     vehicle = RecordingVehicle()
-    speedup = 5.0
     clock = AutopilotClock(speedup=speedup)
     clock.observe(0.0, time.monotonic())
     authority = Authority()
     authority.expect({FlightMode.OFFBOARD})
     stream = SetpointStream(vehicle, clock, authority, Still(Setpoint(1.0, 0.0, 0.0, 0.0)))  # type: ignore[arg-type]
     stream.start()
+    return vehicle, authority, stream
+
+
+async def test_stale_telemetry_sends_nothing_and_after_the_gap_nothing_until_the_mode_is_judged() -> None:
+    """A lost link: not one setpoint on the old telemetry (nor the link's re-send of the last one), and
+    once telemetry is back, none before a snapshot past the link's recovery is judged the companion's:
+    the first ones after a gap may still show the mode from before it (PX4 tells its mode at 1 Hz)."""
+    vehicle, authority, stream = streaming_in_offboard(speedup := 5.0)
     judge = asyncio.create_task(judge_modes(vehicle, authority, speedup))
     await wait_for(lambda: len(vehicle.sent) >= 10, "setpoints")
     vehicle.silent = True  # the link drops
@@ -186,14 +191,7 @@ async def test_stale_telemetry_sends_nothing_and_after_the_gap_nothing_until_the
 
 
 async def test_after_a_gap_the_failsafes_mode_means_no_setpoint_ever() -> None:
-    vehicle = RecordingVehicle()
-    speedup = 5.0
-    clock = AutopilotClock(speedup=speedup)
-    clock.observe(0.0, time.monotonic())
-    authority = Authority()
-    authority.expect({FlightMode.OFFBOARD})
-    stream = SetpointStream(vehicle, clock, authority, Still(Setpoint(1.0, 0.0, 0.0, 0.0)))  # type: ignore[arg-type]
-    stream.start()
+    vehicle, authority, stream = streaming_in_offboard(speedup := 5.0)
     shown = [FlightMode.OFFBOARD]
     judge = asyncio.create_task(judge_modes(vehicle, authority, speedup, shown))
     await wait_for(lambda: len(vehicle.sent) >= 10, "setpoints")
