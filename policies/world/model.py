@@ -125,7 +125,8 @@ class Model:
     @cached_property
     def away_slots(self) -> FloatArray:
         """Expected slots away when leaving from g: out + z + back (paper: 1 + z)."""
-        return (self.out_slots + self.back_slots).astype(float) + self.scenario.z
+        slots: FloatArray = (self.out_slots + self.back_slots).astype(float) + self.scenario.z
+        return slots
 
     @cached_property
     def _chains(self) -> tuple[IntArray, IntArray]:
@@ -225,7 +226,9 @@ class Model:
     def flying_reward(self) -> FloatArray:
         """Expected reward Ω + w1·E[d] − w2·m of a slot flown from `g` at level `a`, shape (G, A)."""
         rw = self.scenario.reward
-        return rw.omega + rw.w1 * self.mean_packets[:, None] - rw.w2 * self.flown_cost.astype(float)
+        cost: FloatArray = self.flown_cost.astype(float)
+        reward: FloatArray = rw.omega + rw.w1 * self.mean_packets[:, None] - rw.w2 * cost
+        return reward
 
     @cached_property
     def flies(self) -> NDArray[np.bool_]:

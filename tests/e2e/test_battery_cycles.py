@@ -14,6 +14,7 @@ from mock_autopilot import MockAutopilot
 from mqtt_broker import MosquittoBroker
 from mqtt_listener import MqttListener
 
+from companion.flight.state_mapping import ENERGY_TOLERANCE_UNITS
 from companion.ports import free_port
 from policies.artifacts.artifact import read_artifact
 from policies.world.model import Model
@@ -30,6 +31,29 @@ def by_slot(records: list[dict[str, Any]], slot_s: float) -> dict[int, dict[str,
     for record in records:
         assert record["t"] == pytest.approx(record["slot"] * slot_s, abs=1e-3)
     return {record["slot"]: record for record in records}
+
+def predicted_energy(before: dict[str, Any] | None, record: dict[str, Any], world: Model) -> int | None:
+    """The model's prediction of a slot's e, from the slot before (as the companion's mission makes
+    it): the last route slot's e less its level's cost; on resuming, the flight world's
+    `return_energy`; none after a slot without a state (the first, one slept through)."""
+    if before is None:
+        return None
+    if before["kind"] == "route":
+        return max(before["energy"] - world.scenario.uav.energy_cost[before["speed_level"]], 0)
+    if before["kind"] == "away":
+        return int(world.return_energy[record["global_location"]])
+    return None
+
+
+def energy_agrees(energy: int, predicted: int | None, true_units: int) -> bool:
+    """The companion's e against the mock's true unit: the same, or the model's prediction standing
+    over a battery that reads within `ENERGY_TOLERANCE_UNITS` of it. The model's e stands for a true
+    energy in [e, e + 1), so a battery a hair under a unit boundary reads one less under a model that
+    is right (companion.flight.state_mapping.energy_from_battery)."""
+    if energy == true_units:
+        return True
+    return energy == predicted and abs(energy - true_units) <= ENERGY_TOLERANCE_UNITS
+
 
 def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     mock_autopilot_factory: Callable[..., MockAutopilot], companion_factory: Callable[..., CompanionProcess],
@@ -55,23 +79,26 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
     # and back, docs/flight-world.md): 3 and 2 in `companion demo --scenario tiny --speedup 5`.
     assert len(route) >= 4
     # Every slot the companion decided in: the mock flew it at the same place and energy.
-    for record in route:
+    tiny = load("tiny")
+    world = Model(tiny, "flight")
+    for i, record in enumerate(seen):
+        if record["kind"] not in ("route", "depleted"):
+            continue
         flown = truth[record["slot"]]
-        assert (record["global_location"], record["cell"], record["location"], record["energy"]) == (
-            flown["g"], flown["cell"], flown["location"], flown["energy_units"]), (record, flown)
+        assert (record["global_location"], record["cell"], record["location"]) == (
+            flown["g"], flown["cell"], flown["location"]), (record, flown)
+        predicted = predicted_energy(seen[i - 1] if i else None, record, world)
+        assert energy_agrees(record["energy"], predicted, flown["energy_units"]), (record, predicted, flown)
         assert flown["mode"] == "OFFBOARD" and flown["over_route"]
 
     # Each charge: left at g when the policy's level there was not affordable in the flight world
     # (docs/flight-world.md), with the energy the mock's battery held; came back to g, full again.
     depleted = [i for i, r in enumerate(seen) if r["kind"] == "depleted"]
     assert len(depleted) == 2
-    tiny = load("tiny")
-    world = Model(tiny, "flight")
     actions = read_artifact(tiny_policy).actions
     for i in depleted:
         left = seen[i]
         g, e = left["global_location"], left["energy"]
-        assert truth[left["slot"]]["energy_units"] == e
         assert e >= world.reserve[g] and not world.flies[g, e, actions[g, e]]
         if i == depleted[-1]:
             # The flight ended on coming back: over the centre of the location it left, at altitude.
