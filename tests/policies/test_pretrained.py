@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from policies import pretrained
 from policies.artifacts.artifact import read_artifact
@@ -32,7 +33,17 @@ def test_shipped_average_policy_on_paper_is_near_the_optimal_gain(world):
     assert artifact.manifest["figures"]["gain"] >= 0.995 * solve_average(Model(scenario, world)).gain
 
 
+SHIPPED_ON = "AVX512"
+"""The vector width of the machine the shipped policies were trained on (`policies pretrain`, torch
+2.13 CPU, MKL). Another width rounds the matrix products differently and trains another network from
+the same seed: on an AVX2 machine the remade tiny table differs in a few states. That the code still
+trains as it did there is `test_d3ql_identity`'s, pinned for both widths."""
+
+
 def test_shipped_tiny_policy_is_remade_bit_for_bit():
+    capability = torch.backends.cpu.get_cpu_capability()
+    if capability != SHIPPED_ON:
+        pytest.skip(f"the shipped policies were trained on {SHIPPED_ON}; this CPU is {capability}")
     entry = next(e for e in SHIPPED if e.scenario == "tiny" and e.objective == "discounted")
     scenario = load("tiny")
     artifact = read_artifact(pretrained.path("tiny", "d3ql", "discounted", PAPER), scenario)

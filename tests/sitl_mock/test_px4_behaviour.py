@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Callable
 
 import pytest
@@ -32,6 +33,7 @@ from sitl_mock.geodesy import Origin
 pytestmark = pytest.mark.slow  # real processes and flights: seconds each
 M = mavutil.mavlink
 PAPER = load("paper")  # a battery that lasts minutes, not seconds
+AWAY_FROM_HOME_M = 25.0
 
 
 def start_paper(factory: Callable[..., MockAutopilot], gcs: GroundStation, **kwargs: object) -> MockAutopilot:
@@ -231,6 +233,14 @@ def test_rtl_climbs_to_rtl_return_alt(mock_autopilot_factory: Callable[..., Mock
     mock = start_paper(mock_autopilot_factory, gcs, speedup=10.0)
     assert set_float(gcs, "RTL_RETURN_ALT", 30.0) == 30.0
     take_off(gcs)
+    # Away from home first, so that RTL flies back at the return altitude for seconds. Over home the
+    # climb's top lasts an instant, which LOCAL_POSITION_NED (50 Hz of wall time at most: 5 Hz of
+    # world time at speedup 10) missed by more than 0.5 m once on a loaded machine.
+    fly_offboard(gcs, north_mps=5.0)
+    deadline = time.monotonic() + 30.0
+    while not any(m.get_type() == "LOCAL_POSITION_NED" and m.x > AWAY_FROM_HOME_M
+                  for m in gcs.pump(0.1, send=lambda: gcs.velocity_setpoint(5.0, 0.0, 0.0))):
+        assert time.monotonic() < deadline, f"never {AWAY_FROM_HOME_M} m north of home"
     assert gcs.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
     # Every LOCAL_POSITION_NED (20 Hz) until disarmed, not the slot records: the climb's top may
     # fall between two slots.
