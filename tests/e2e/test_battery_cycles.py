@@ -32,6 +32,7 @@ def by_slot(records: list[dict[str, Any]], slot_s: float) -> dict[int, dict[str,
         assert record["t"] == pytest.approx(record["slot"] * slot_s, abs=1e-3)
     return {record["slot"]: record for record in records}
 
+
 def predicted_energy(before: dict[str, Any] | None, record: dict[str, Any], world: Model) -> int | None:
     """The model's prediction of a slot's e, from the slot before (as the companion's mission makes
     it): the last route slot's e less its level's cost; on resuming, the flight world's
@@ -92,7 +93,8 @@ def test_two_battery_cycles_resume_where_they_left_and_see_what_the_mock_flew(
         assert flown["mode"] == "OFFBOARD" and flown["over_route"]
 
     # Each charge: left at g when the policy's level there was not affordable in the flight world
-    # (docs/flight-world.md), with the energy the mock's battery held; came back to g, full again.
+    # (docs/flight-world.md), with the energy the mock's battery held (by `energy_agrees`, above);
+    # came back to g, full again.
     depleted = [i for i, r in enumerate(seen) if r["kind"] == "depleted"]
     assert len(depleted) == 2
     actions = read_artifact(tiny_policy).actions
