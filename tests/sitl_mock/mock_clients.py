@@ -93,6 +93,13 @@ class GroundStation:
                 received.append(msg)
         return received
 
+    def pump_until(self, condition: Callable[[Any], bool], send: Callable[[], None], timeout: float,
+                   what: str) -> None:
+        """`pump` in 0.1 s pieces, calling `send`, until a message from the mock meets `condition`."""
+        deadline = time.monotonic() + timeout
+        while not any(condition(m) for m in self.pump(0.1, send=send)):
+            assert time.monotonic() < deadline, f"{what} not within {timeout} s"
+
     def drain(self) -> None:
         """Read and drop everything queued on the socket."""
         while self.conn.recv_match(blocking=False) is not None:

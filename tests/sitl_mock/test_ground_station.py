@@ -181,9 +181,6 @@ def fly_offboard(gcs: GroundStation, north_mps: float = 2.0) -> None:
     """Stream velocity setpoints, switch to OFFBOARD, and keep streaming until the vehicle is in it."""
     gcs.pump(0.3, send=lambda: gcs.velocity_setpoint(north_mps, 0.0, 0.0))
     gcs.conn.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, OFFBOARD, 0, 0, 0, 0, 0)
-    deadline = time.monotonic() + 10.0
-    while True:
-        received = gcs.pump(0.1, send=lambda: gcs.velocity_setpoint(north_mps, 0.0, 0.0))
-        if any(m.get_type() == "HEARTBEAT" and (m.custom_mode >> 16) & 0xFF == OFFBOARD for m in received):
-            return
-        assert time.monotonic() < deadline, "the vehicle never showed OFFBOARD"
+    gcs.pump_until(lambda m: m.get_type() == "HEARTBEAT" and (m.custom_mode >> 16) & 0xFF == OFFBOARD,
+                   send=lambda: gcs.velocity_setpoint(north_mps, 0.0, 0.0), timeout=10.0,
+                   what="the vehicle showing OFFBOARD")

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import struct
-import time
 from collections.abc import Callable
 
 import pytest
@@ -237,10 +236,9 @@ def test_rtl_climbs_to_rtl_return_alt(mock_autopilot_factory: Callable[..., Mock
     # climb's top lasts an instant, which LOCAL_POSITION_NED (50 Hz of wall time at most: 5 Hz of
     # world time at speedup 10) missed by more than 0.5 m once on a loaded machine.
     fly_offboard(gcs, north_mps=5.0)
-    deadline = time.monotonic() + 30.0
-    while not any(m.get_type() == "LOCAL_POSITION_NED" and m.x > AWAY_FROM_HOME_M
-                  for m in gcs.pump(0.1, send=lambda: gcs.velocity_setpoint(5.0, 0.0, 0.0))):
-        assert time.monotonic() < deadline, f"never {AWAY_FROM_HOME_M} m north of home"
+    gcs.pump_until(lambda m: m.get_type() == "LOCAL_POSITION_NED" and m.x > AWAY_FROM_HOME_M,
+                   send=lambda: gcs.velocity_setpoint(5.0, 0.0, 0.0), timeout=30.0,
+                   what=f"{AWAY_FROM_HOME_M} m north of home")
     assert gcs.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
     # Every LOCAL_POSITION_NED (20 Hz) until disarmed, not the slot records: the climb's top may
     # fall between two slots.
