@@ -33,7 +33,13 @@ def gain_share(output: str) -> float:
 def test_solve_and_fly_flies_the_optimum_against_the_mock(tmp_path: Path) -> None:
     # Two slots: what tiny's battery affords on the route beside the flight world's reserve (with a
     # third, the slot the companion starts in may already be the one it leaves for the station).
-    out = run("solve_and_fly.py", "--scenario", "tiny", "--slots", "2", "--out", str(tmp_path))
+    # At speedup 2, not the example's 10: `--slots` counts slots of world time, and a slot the
+    # companion wakes late for, or reads stale telemetry in, is recorded without a state
+    # (`Mission._catch_up`, `_slot_loop`). Beside a second CI run at speedup 10 one of the two slots
+    # was lost ('1 route slots flown', once; its log was not kept): both margins are wall time, and
+    # speedup 2 makes them five times wider.
+    out = run("solve_and_fly.py", "--scenario", "tiny", "--slots", "2", "--speedup", "2",
+              "--out", str(tmp_path))
     assert "outcome done: 2 route slots flown" in out
     assert (tmp_path / "tiny-exact-average" / "manifest.json").is_file()
 
